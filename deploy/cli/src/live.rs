@@ -1,0 +1,383 @@
+//! Live inspection of a running prefix: topics, echo, hz, nodes.
+
+use anyhow::{Result, anyhow, bail};
+use clap::Args;
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::*;
+use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as StaticPattern;
+use iceoryx2_bb_container::string::String as _;
+use serde_json::Value;
+use srs_runtime::msgs::*;
+use srs_runtime::{Sub, iox_config, now_ns, open_pubsub};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Clone, Args)]
+pub struct LiveArgs {
+    /// iceoryx2 prefix of the pipeline to inspect.
+    #[arg(long, default_value = "srs_", env = "SRS_PREFIX")]
+    pub prefix: String,
+    /// Snake for topic names given without one.
+    #[arg(long, default_value_t = 0, env = "SRS_SNAKE")]
+    pub snake: u16,
+}
+
+/// Calls `$body` with `M` bound to the payload type of `$topic`.
+macro_rules! with_type {
+    ($topic:expr, $m:ident => $body:expr) => {
+        match $topic {
+            Topic::Telemetry => {
+                type $m = Telemetry;
+                $body
+            }
+            Topic::Mocap => {
+                type $m = MocapFrame;
+                $body
+            }
+            Topic::State => {
+                type $m = SnakeState;
+                $body
+            }
+            Topic::World => {
+                type $m = World;
+                $body
+            }
+            Topic::PlanRequest => {
+                type $m = PlanRequest;
+                $body
+            }
+            Topic::Path => {
+                type $m = srs_runtime::msgs::Path;
+                $body
+            }
+            Topic::Steering => {
+                type $m = Steering;
+                $body
+            }
+            Topic::Command => {
+                type $m = GaitCommand;
+                $body
+            }
+            Topic::Heartbeat => {
+                type $m = Heartbeat;
+                $body
+            }
+        }
+    };
+}
+
+struct NodeCount {
+    alive: usize,
+    dead: usize,
+}
+
+fn count_nodes(cfg: &Config) -> Result<NodeCount> {
+    let mut c = NodeCount { alive: 0, dead: 0 };
+    Node::<ipc::Service>::list(cfg, |s| {
+        match s {
+            NodeState::Alive(_) => c.alive += 1,
+            NodeState::Dead(_) => c.dead += 1,
+            _ => {}
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| anyhow!("listing nodes: {e:?}"))?;
+    Ok(c)
+}
+
+/// A node for the CLI, after checking that something runs in the prefix at all.
+fn cli_node(live: &LiveArgs) -> Result<(Config, Node<ipc::Service>)> {
+    let cfg = iox_config(&live.prefix)?;
+    if count_nodes(&cfg)?.alive == 0 {
+        bail!(
+            "nothing is running in prefix {:?}: no live iceoryx2 node there (start a pipeline with `srs up`, or pass the --prefix it runs under)",
+            live.prefix
+        );
+    }
+    let node = NodeBuilder::new()
+        .name(&NodeName::new("srs-cli").map_err(|e| anyhow!("{e:?}"))?)
+        .config(&cfg)
+        .create::<ipc::Service>()
+        .map_err(|e| anyhow!("creating the CLI's node: {e:?}"))?;
+    Ok((cfg, node))
+}
+
+pub fn topics(live: &LiveArgs) -> Result<()> {
+    let (cfg, node) = cli_node(live)?;
+    let mut rows = Vec::new();
+    ipc::Service::list(&cfg, |d| {
+        let name = d.static_details.name().as_str().to_owned();
+        let pattern = format!("{:?}", d.static_details.messaging_pattern());
+        let nodes = d.dynamic_details.as_ref().map_or(0, |x| x.nodes.len());
+        let (ty, size) = match d.static_details.messaging_pattern() {
+            StaticPattern::PublishSubscribe(ps) => {
+                let p = &ps.message_type_details().payload;
+                (
+                    String::from_utf8_lossy(p.type_name().as_bytes()).into_owned(),
+                    p.size().to_string(),
+                )
+            }
+            _ => ("-".to_owned(), "-".to_owned()),
+        };
+        rows.push((name, pattern, ty, size, nodes));
+        CallbackProgression::Continue
+    })
+    .map_err(|e| anyhow!("listing services: {e:?}"))?;
+    rows.sort();
+    println!(
+        "{:<28} {:<17} {:<22} {:>6} {:>5} {:>5} {:>5}",
+        "SERVICE", "PATTERN", "TYPE", "BYTES", "PUBS", "SUBS", "NODES"
+    );
+    for (name, pattern, ty, size, nodes) in rows {
+        let counts = TopicName::parse(&name, 0).ok().and_then(|t| {
+            if !pattern.starts_with("PublishSubscribe") {
+                return None;
+            }
+            with_type!(t.topic, M => port_counts::<M>(&node, t.snake))
+        });
+        let (pubs, subs) = counts.map_or(("-".into(), "-".into()), |(p, s)| {
+            (p.to_string(), s.to_string())
+        });
+        let pattern = pattern.split('(').next().unwrap_or("").to_owned();
+        println!("{name:<28} {pattern:<17} {ty:<22} {size:>6} {pubs:>5} {subs:>5} {nodes:>5}");
+    }
+    Ok(())
+}
+
+fn port_counts<M: Message>(node: &Node<ipc::Service>, snake: u16) -> Option<(usize, usize)> {
+    let s = open_pubsub::<M>(node, snake).ok()?;
+    let d = s.dynamic_config();
+    // Our own node does not hold ports here, so the counts are the pipeline's.
+    Some((d.number_of_publishers(), d.number_of_subscribers()))
+}
+
+pub fn nodes(live: &LiveArgs) -> Result<()> {
+    let cfg = iox_config(&live.prefix)?;
+    let mut rows = Vec::new();
+    Node::<ipc::Service>::list(&cfg, |s| {
+        let (state, details) = match &s {
+            NodeState::Alive(v) => ("alive", v.details().clone()),
+            NodeState::Dead(v) => ("dead", v.details().clone()),
+            NodeState::Inaccessible(_) => ("inaccessible", None),
+            NodeState::Undefined(_) => ("undefined", None),
+        };
+        let (name, pid, exe) = details.map_or(("?".into(), "?".into(), "?".into()), |d| {
+            (
+                d.name().as_str().to_owned(),
+                d.process_id().value().to_string(),
+                d.executable().to_string(),
+            )
+        });
+        rows.push((name, pid, state, exe));
+        CallbackProgression::Continue
+    })
+    .map_err(|e| anyhow!("listing nodes: {e:?}"))?;
+    if rows.is_empty() {
+        bail!(
+            "no iceoryx2 nodes in prefix {:?} (start a pipeline with `srs up`, or pass the --prefix it runs under)",
+            live.prefix
+        );
+    }
+    rows.sort();
+    println!("{:<28} {:>8} {:<8} EXECUTABLE", "NODE", "PID", "STATE");
+    for (name, pid, state, exe) in rows {
+        println!("{name:<28} {pid:>8} {state:<8} {exe}");
+    }
+    Ok(())
+}
+
+/// Flattens a JSON value into `key=value` pairs for the text form of `srs echo`.
+fn to_text(v: &Value, prefix: &str, out: &mut Vec<String>) {
+    match v {
+        Value::Object(m) => {
+            for (k, x) in m {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                to_text(x, &key, out);
+            }
+        }
+        Value::Array(a) if a.iter().any(|x| x.is_object()) => {
+            for (i, x) in a.iter().enumerate() {
+                to_text(x, &format!("{prefix}[{i}]"), out);
+            }
+        }
+        Value::Array(a) => {
+            let items: Vec<String> = a.iter().map(fmt_scalar).collect();
+            out.push(format!("{prefix}=[{}]", items.join(",")));
+        }
+        x => out.push(format!("{prefix}={}", fmt_scalar(x))),
+    }
+}
+
+fn fmt_scalar(v: &Value) -> String {
+    match v {
+        Value::Number(n) if n.is_f64() => {
+            let f = n.as_f64().unwrap_or(f64::NAN);
+            format!("{f:.4}")
+        }
+        Value::Array(a) => format!(
+            "[{}]",
+            a.iter().map(fmt_scalar).collect::<Vec<_>>().join(",")
+        ),
+        x => x.to_string(),
+    }
+}
+
+fn stop_requested(node: &Node<ipc::Service>, every: Duration) -> bool {
+    node.wait(every).is_err()
+}
+
+pub fn echo(
+    live: &LiveArgs,
+    topic: &str,
+    json: bool,
+    count: Option<u64>,
+    timeout: Option<f64>,
+) -> Result<()> {
+    let t = TopicName::parse(topic, live.snake)?;
+    let (_cfg, node) = cli_node(live)?;
+    with_type!(t.topic, M => echo_typed::<M>(&node, t, json, count, timeout))
+}
+
+fn echo_typed<M: Message>(
+    node: &Node<ipc::Service>,
+    t: TopicName,
+    json: bool,
+    count: Option<u64>,
+    timeout: Option<f64>,
+) -> Result<()> {
+    let mut sub = Sub::<M>::open(node, t.snake)?;
+    let deadline = timeout.map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
+    let mut printed = 0u64;
+    let mut hinted = false;
+    let started = Instant::now();
+    loop {
+        while let Some(m) = sub.recv()? {
+            let v = m.to_json();
+            if json {
+                println!("{v}");
+            } else {
+                let mut parts = Vec::new();
+                to_text(&v, "", &mut parts);
+                println!("{}", parts.join(" "));
+            }
+            printed += 1;
+            if count.is_some_and(|c| printed >= c) {
+                return Ok(());
+            }
+        }
+        if !hinted && printed == 0 && started.elapsed() > Duration::from_secs(2) {
+            eprintln!(
+                "no messages on {} yet; waiting (is anything publishing it? see `srs topics`)",
+                t.service_name()
+            );
+            hinted = true;
+        }
+        if deadline.is_some_and(|d| Instant::now() >= d) {
+            if printed == 0 {
+                bail!("no message on {} within the timeout", t.service_name());
+            }
+            return Ok(());
+        }
+        if stop_requested(node, Duration::from_millis(2)) {
+            return Ok(());
+        }
+    }
+}
+
+pub fn hz(live: &LiveArgs, topic: &str, duration: Option<f64>, json: bool) -> Result<()> {
+    let t = TopicName::parse(topic, live.snake)?;
+    let (_cfg, node) = cli_node(live)?;
+    with_type!(t.topic, M => hz_typed::<M>(&node, t, duration, json))
+}
+
+#[derive(Default)]
+struct Rate {
+    arrivals: Vec<u64>,
+}
+
+impl Rate {
+    fn summary(&self, stats: srs_runtime::SubStats, name: &str) -> Value {
+        let n = self.arrivals.len();
+        let gaps: Vec<f64> = self
+            .arrivals
+            .windows(2)
+            .map(|w| (w[1] - w[0]) as f64 * 1e-9)
+            .collect();
+        let (rate, mean, sd, min, max) = if gaps.is_empty() {
+            (0.0, 0.0, 0.0, 0.0, 0.0)
+        } else {
+            let mean = gaps.iter().sum::<f64>() / gaps.len() as f64;
+            let var = gaps.iter().map(|g| (g - mean).powi(2)).sum::<f64>() / gaps.len() as f64;
+            let min = gaps.iter().cloned().fold(f64::INFINITY, f64::min);
+            let max = gaps.iter().cloned().fold(0.0, f64::max);
+            (
+                if mean > 0.0 { 1.0 / mean } else { 0.0 },
+                mean,
+                var.sqrt(),
+                min,
+                max,
+            )
+        };
+        serde_json::json!({"topic": name, "messages": n, "rate_hz": rate, "mean_interval_ms": mean * 1e3,
+            "jitter_ms": sd * 1e3, "min_interval_ms": min * 1e3, "max_interval_ms": max * 1e3,
+            "received": stats.received, "lost": stats.lost, "duplicated": stats.duplicated,
+            "out_of_order": stats.out_of_order})
+    }
+}
+
+fn hz_typed<M: Message>(
+    node: &Node<ipc::Service>,
+    t: TopicName,
+    duration: Option<f64>,
+    json: bool,
+) -> Result<()> {
+    let mut sub = Sub::<M>::open(node, t.snake)?;
+    let name = t.service_name();
+    let started = Instant::now();
+    let end = duration.map(|s| started + Duration::from_secs_f64(s.max(0.0)));
+    let mut window = Rate::default();
+    let mut total = Rate::default();
+    let mut next_print = started + Duration::from_secs(1);
+    loop {
+        while sub.recv()?.is_some() {
+            let now = now_ns();
+            window.arrivals.push(now);
+            total.arrivals.push(now);
+        }
+        let now = Instant::now();
+        if now >= next_print && !json {
+            let s = window.summary(sub.stats(), &name);
+            println!(
+                "{name}: {:.2} Hz  jitter {:.3} ms  interval min {:.3} / max {:.3} ms  lost {} (total)",
+                s["rate_hz"].as_f64().unwrap_or(0.0),
+                s["jitter_ms"].as_f64().unwrap_or(0.0),
+                s["min_interval_ms"].as_f64().unwrap_or(0.0),
+                s["max_interval_ms"].as_f64().unwrap_or(0.0),
+                s["lost"]
+            );
+            window = Rate::default();
+            next_print = now + Duration::from_secs(1);
+        }
+        if end.is_some_and(|e| now >= e) || stop_requested(node, Duration::from_micros(500)) {
+            break;
+        }
+    }
+    let s = total.summary(sub.stats(), &name);
+    if json {
+        println!("{s}");
+    } else {
+        println!(
+            "summary {name}: {} messages, {:.2} Hz, jitter {:.3} ms, lost {}, duplicated {}, out of order {}",
+            s["messages"],
+            s["rate_hz"].as_f64().unwrap_or(0.0),
+            s["jitter_ms"].as_f64().unwrap_or(0.0),
+            s["lost"],
+            s["duplicated"],
+            s["out_of_order"]
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,133 @@
+//! `srs`: the base-station command line.
+
+mod live;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use srs_runtime::{CommonArgs, init_tracing};
+use srs_supervisor::{Launcher, LauncherOptions, Pipeline};
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(
+    name = "srs",
+    version,
+    about = "SRS soft-snake base station",
+    propagate_version = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run a pipeline: start its roles in order, restart them when they exit, stop on Ctrl-C.
+    Up {
+        /// Pipeline file (default: deploy/pipelines/sim.toml of this checkout).
+        pipeline: Option<PathBuf>,
+        #[command(flatten)]
+        common: CommonArgs,
+        /// Seconds a role has to exit after SIGTERM before it is killed.
+        #[arg(long, default_value_t = 3.0)]
+        stop_timeout: f64,
+    },
+    /// List the services of a prefix with their types, publishers and subscribers.
+    Topics {
+        #[command(flatten)]
+        live: live::LiveArgs,
+    },
+    /// Print the messages of a topic, decoded.
+    Echo {
+        /// `state`, `srs/0/state` or `srs/heartbeat`.
+        topic: String,
+        /// One JSON object per line instead of key=value text.
+        #[arg(long)]
+        json: bool,
+        /// Stop after this many messages.
+        #[arg(long, short = 'n')]
+        count: Option<u64>,
+        /// Give up after this many seconds (default: run until Ctrl-C).
+        #[arg(long)]
+        timeout: Option<f64>,
+        #[command(flatten)]
+        live: live::LiveArgs,
+    },
+    /// Measure a topic's rate, jitter and sequence gaps.
+    Hz {
+        topic: String,
+        /// Stop after this many seconds and print a summary (default: until Ctrl-C).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        live: live::LiveArgs,
+    },
+    /// List the iceoryx2 nodes of a prefix, alive or dead.
+    Nodes {
+        #[command(flatten)]
+        live: live::LiveArgs,
+    },
+}
+
+fn default_pipeline() -> PathBuf {
+    let rel = PathBuf::from("deploy/pipelines/sim.toml");
+    if rel.is_file() {
+        return rel;
+    }
+    // `target/<profile>/srs` of a checkout: two levels up is the repository.
+    std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent()?.parent()?.parent().map(|r| r.join(&rel)))
+        .filter(|p| p.is_file())
+        .unwrap_or(rel)
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.cmd {
+        Cmd::Up {
+            pipeline,
+            common,
+            stop_timeout,
+        } => {
+            init_tracing(common.log_format);
+            let path = pipeline.unwrap_or_else(default_pipeline);
+            let pipeline = Pipeline::load(&path)?;
+            let exe_dir = std::env::current_exe()
+                .context("locating the srs executable")?
+                .parent()
+                .map(PathBuf::from)
+                .unwrap_or_default();
+            let launcher = Launcher::new(
+                pipeline,
+                LauncherOptions {
+                    common,
+                    bin_dirs: vec![exe_dir],
+                    stop_timeout: Duration::from_secs_f64(stop_timeout.max(0.0)),
+                },
+            )?;
+            let restarts = launcher.run()?;
+            tracing::info!(restarts, "pipeline stopped");
+            Ok(())
+        }
+        Cmd::Topics { live } => live::topics(&live),
+        Cmd::Echo {
+            topic,
+            json,
+            count,
+            timeout,
+            live,
+        } => live::echo(&live, &topic, json, count, timeout),
+        Cmd::Hz {
+            topic,
+            duration,
+            json,
+            live,
+        } => live::hz(&live, &topic, duration, json),
+        Cmd::Nodes { live } => live::nodes(&live),
+    }
+}

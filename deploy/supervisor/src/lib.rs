@@ -1,0 +1,8 @@
+//! Runs a pipeline file (DESIGN §7): which binary serves each role, with what arguments, in what
+//! order. [`pipeline`] is the file and its checks (pure); [`launcher`] runs it.
+
+pub mod launcher;
+pub mod pipeline;
+
+pub use launcher::{Launcher, LauncherOptions};
+pub use pipeline::{Pipeline, PipelineError, RestartPolicy, RoleSpec};

@@ -1,0 +1,90 @@
+//! Message contracts of the SRS base station (DESIGN §3).
+//!
+//! Every payload is `#[repr(C)]`, fixed size, `Copy`, pointer-free and derives iceoryx2's
+//! `ZeroCopySend` with an explicit, versioned type name: a process built from another revision
+//! (or written in C or Python against the same layout) either matches or is refused when it opens
+//! the service. Sizes and alignments are pinned in the tests below, so a layout change has to come
+//! with a version bump of the type name.
+//!
+//! Units are SI everywhere (m, s, rad, Hz); angles lie in (−π, π]; poses are (x, y, θ) of the
+//! centroid in the world frame, θ counter-clockwise from +x.
+
+mod fixed;
+mod payloads;
+mod topic;
+
+pub use fixed::{FixedStr, FixedStrError};
+pub use payloads::*;
+pub use topic::{Qos, Topic, TopicError, TopicName};
+
+/// Most modules a snake can have (the SRS-4 has 4).
+pub const MAX_MODULES: usize = 8;
+/// Most motion-capture markers in one frame (two per module plus head and tail caps, with room).
+pub const MAX_MARKERS: usize = 24;
+/// Most circular obstacles in a world or plan request.
+pub const MAX_OBSTACLES: usize = 64;
+/// Most nodes in a planned path.
+pub const MAX_PATH_NODES: usize = 256;
+/// Most rows in a steering calibration table (paper Table 3 has 7).
+pub const MAX_CALIBRATION_ROWS: usize = 16;
+
+/// A capacity of the fixed layout was exceeded; never truncated silently.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{what}: {got} exceeds the capacity of {capacity}")]
+pub struct CapacityError {
+    pub what: &'static str,
+    pub got: usize,
+    pub capacity: usize,
+}
+
+impl CapacityError {
+    pub fn check(what: &'static str, got: usize, capacity: usize) -> Result<(), CapacityError> {
+        if got > capacity {
+            Err(CapacityError {
+                what,
+                got,
+                capacity,
+            })
+        } else {
+            Ok(())
+        }
+    }
+}
+
+/// What every payload shares: its header, its topic, and a readable form for `srs echo`.
+pub trait Message:
+    Copy + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Send + Sync + 'static
+{
+    const TOPIC: Topic;
+    fn header(&self) -> &Header;
+    fn header_mut(&mut self) -> &mut Header;
+    /// The used part only (arrays cut to their counts), with units in the key names where useful.
+    fn to_json(&self) -> serde_json::Value;
+    /// An all-zero message: every payload is plain data for which zero is valid.
+    fn zeroed() -> Self;
+}
+
+/// The iceoryx2 type name of a payload, as other processes must declare it.
+pub fn type_name_of<M: iceoryx2::prelude::ZeroCopySend>() -> &'static str {
+    // SAFETY: `type_name` is unsafe only because a wrong override breaks cross-process identity;
+    // reading it is harmless.
+    unsafe { <M as iceoryx2::prelude::ZeroCopySend>::type_name() }
+}
+
+/// Wraps an angle into (−π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    use core::f64::consts::PI;
+    if !a.is_finite() {
+        return a;
+    }
+    let mut w = a % (2.0 * PI);
+    if w <= -PI {
+        w += 2.0 * PI;
+    } else if w > PI {
+        w -= 2.0 * PI;
+    }
+    w
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,74 @@
+//! A process built against another version of a payload is refused when it opens the service.
+
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
+use srs_msgs::{Message, Telemetry, Topic};
+
+/// The same layout as `Telemetry`, declared as an older version.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("srs::Telemetry/v0")]
+struct TelemetryV0 {
+    bytes: [u64; core::mem::size_of::<Telemetry>() / 8],
+}
+
+/// The current name with a different layout (a change made without a version bump).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("srs::Telemetry/v1")]
+struct TelemetryGrown {
+    bytes: [u64; core::mem::size_of::<Telemetry>() / 8 + 1],
+}
+
+fn config(prefix: &str) -> Config {
+    let mut cfg = Config::global_config().clone();
+    cfg.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
+    cfg
+}
+
+#[test]
+fn other_versions_are_refused_at_connect() {
+    let prefix = format!("msgs_connect_{}_", std::process::id());
+    let cfg = config(&prefix);
+    let node = NodeBuilder::new()
+        .config(&cfg)
+        .create::<ipc::Service>()
+        .unwrap();
+    let name = ServiceName::new(&Topic::Telemetry.service_name(0)).unwrap();
+    let service = node
+        .service_builder(&name)
+        .publish_subscribe::<Telemetry>()
+        .open_or_create()
+        .unwrap();
+    let _publisher = service.publisher_builder().create().unwrap();
+
+    let old = node
+        .service_builder(&name)
+        .publish_subscribe::<TelemetryV0>()
+        .open();
+    assert!(
+        matches!(old, Err(PublishSubscribeOpenError::IncompatibleTypes)),
+        "{old:?}"
+    );
+    let grown = node
+        .service_builder(&name)
+        .publish_subscribe::<TelemetryGrown>()
+        .open();
+    assert!(
+        matches!(grown, Err(PublishSubscribeOpenError::IncompatibleTypes)),
+        "{grown:?}"
+    );
+    // The matching version connects and receives.
+    let same = node
+        .service_builder(&name)
+        .publish_subscribe::<Telemetry>()
+        .open()
+        .unwrap();
+    let sub = same.subscriber_builder().create().unwrap();
+    _publisher.send_copy(Telemetry::new(0, 4).unwrap()).unwrap();
+    assert_eq!(sub.receive().unwrap().unwrap().payload().n_modules, 4);
+    let _ = Telemetry::zeroed();
+    drop((sub, same, _publisher, service, node));
+    // SAFETY: this test's prefix is its own and its only node is gone.
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&cfg) }.unwrap();
+}

@@ -1,0 +1,281 @@
+//! Typed publish/subscribe ports over iceoryx2 with the header and event plumbing done once.
+
+use crate::clock::now_ns;
+use anyhow::{Context, Result, anyhow};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use srs_msgs::{Message, Topic};
+use std::cell::Cell;
+use std::rc::Rc;
+
+/// An iceoryx2 config whose `global.prefix` isolates this pipeline (or test) from every other.
+pub fn iox_config(prefix: &str) -> Result<Config> {
+    // Before the first `global_config()`, which warns that no config file exists (expected here).
+    iceoryx2::prelude::set_log_level_from_env_or(LogLevel::Error);
+    let mut cfg = Config::global_config().clone();
+    cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| {
+        anyhow!(
+            "--prefix {prefix:?} is not a valid iceoryx2 prefix (a file name: letters, digits, `_`, `-`, `.`): {e:?}"
+        )
+    })?;
+    Ok(cfg)
+}
+
+/// Opens (or creates) the pub/sub service of a topic with the QoS every port must share.
+pub fn open_pubsub<M: Message>(
+    node: &Node<ipc::Service>,
+    snake: u16,
+) -> Result<PubSubFactory<ipc::Service, M, ()>> {
+    let name = M::TOPIC.service_name(snake);
+    let q = M::TOPIC.qos();
+    node.service_builder(&service_name(&name)?)
+        .publish_subscribe::<M>()
+        .max_publishers(q.max_publishers)
+        .max_subscribers(q.max_subscribers)
+        .max_nodes(q.max_nodes)
+        .subscriber_max_buffer_size(q.subscriber_buffer)
+        .history_size(q.history)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| anyhow!("{e:?}"))
+        .with_context(|| {
+            format!(
+                "opening service {name} as {} ({} bytes)",
+                srs_msgs::type_name_of::<M>(),
+                core::mem::size_of::<M>()
+            )
+        })
+}
+
+fn service_name(name: &str) -> Result<ServiceName> {
+    ServiceName::new(name).map_err(|e| anyhow!("bad service name {name:?}: {e:?}"))
+}
+
+fn open_event(
+    node: &Node<ipc::Service>,
+    topic: Topic,
+    snake: u16,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>> {
+    let name = topic.event_name(snake);
+    let q = topic.qos();
+    node.service_builder(&service_name(&name)?)
+        .event()
+        .max_notifiers(q.max_publishers)
+        .max_listeners(q.max_subscribers)
+        .max_nodes(q.max_nodes)
+        .open_or_create()
+        .map_err(|e| anyhow!("{e:?}"))
+        .with_context(|| format!("opening event service {name}"))
+}
+
+/// Message counters shared by a shell and the ports it made (reported in the heartbeat).
+#[derive(Debug, Default)]
+pub(crate) struct Counters {
+    pub msgs_in: Cell<u64>,
+    pub msgs_out: Cell<u64>,
+}
+
+/// A publisher that stamps the header (snake, seq, stamp, origin) and, in event mode, wakes
+/// the subscribers.
+pub struct Pub<M: Message> {
+    publisher: Publisher<ipc::Service, M, ()>,
+    notifier: Option<Notifier<ipc::Service>>,
+    _service: PubSubFactory<ipc::Service, M, ()>,
+    snake: u16,
+    seq: u64,
+    counters: Rc<Counters>,
+}
+
+impl<M: Message> Pub<M> {
+    pub(crate) fn new(
+        node: &Node<ipc::Service>,
+        snake: u16,
+        notify: bool,
+        counters: Rc<Counters>,
+    ) -> Result<Self> {
+        let service = open_pubsub::<M>(node, snake)?;
+        let publisher = service
+            .publisher_builder()
+            .create()
+            .map_err(|e| anyhow!("{e:?}"))
+            .with_context(|| format!("creating a publisher on {}", M::TOPIC.service_name(snake)))?;
+        let notifier = if notify {
+            let ev = open_event(node, M::TOPIC, snake)?;
+            Some(
+                ev.notifier_builder()
+                    .create()
+                    .map_err(|e| anyhow!("{e:?}"))
+                    .with_context(|| {
+                        format!("creating a notifier on {}", M::TOPIC.event_name(snake))
+                    })?,
+            )
+        } else {
+            None
+        };
+        Ok(Self {
+            publisher,
+            notifier,
+            _service: service,
+            snake,
+            seq: 0,
+            counters,
+        })
+    }
+
+    /// Publishes `msg` stamped now; `origin_ns` is kept when set, else it becomes the stamp.
+    pub fn send(&mut self, msg: M) -> Result<u64> {
+        self.send_at(msg, now_ns())
+    }
+
+    /// Publishes `msg` with the given stamp (sim time in a faster-than-real-time run).
+    pub fn send_at(&mut self, mut msg: M, stamp_ns: u64) -> Result<u64> {
+        self.seq += 1;
+        let h = msg.header_mut();
+        h.snake = self.snake;
+        h.seq = self.seq;
+        h.stamp_ns = stamp_ns;
+        if h.origin_ns == 0 {
+            h.origin_ns = stamp_ns;
+        }
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| anyhow!("loaning a sample on {}: {e:?}", M::TOPIC))?;
+        sample
+            .write_payload(msg)
+            .send()
+            .map_err(|e| anyhow!("sending on {}: {e:?}", M::TOPIC))?;
+        if let Some(n) = &self.notifier {
+            n.notify()
+                .map_err(|e| anyhow!("notifying {}: {e:?}", M::TOPIC))?;
+        }
+        self.counters.msgs_out.set(self.counters.msgs_out.get() + 1);
+        Ok(self.seq)
+    }
+
+    /// Sequence number of the last message sent (0 before the first).
+    pub fn seq(&self) -> u64 {
+        self.seq
+    }
+
+    /// Continue numbering after `seq`, e.g. from a predecessor's last message on a warm restart.
+    pub fn resume_seq(&mut self, seq: u64) {
+        self.seq = self.seq.max(seq);
+    }
+}
+
+/// Received, lost, duplicated and out-of-order counts of one subscriber, by header seq.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SubStats {
+    pub received: u64,
+    /// Sequence numbers skipped: sent but never received here (overwritten or dropped).
+    pub lost: u64,
+    pub duplicated: u64,
+    pub out_of_order: u64,
+}
+
+/// A subscriber that copies samples out and accounts for gaps per publisher.
+pub struct Sub<M: Message> {
+    subscriber: Subscriber<ipc::Service, M, ()>,
+    _service: PubSubFactory<ipc::Service, M, ()>,
+    last_seq: Vec<(UniquePublisherIdKey, u64)>,
+    stats: SubStats,
+    counters: Rc<Counters>,
+}
+
+type UniquePublisherIdKey = iceoryx2::identifiers::UniquePublisherId;
+
+impl<M: Message> Sub<M> {
+    /// A subscriber outside a shell (tools such as `srs echo`), without event wake-ups.
+    pub fn open(node: &Node<ipc::Service>, snake: u16) -> Result<Self> {
+        Ok(Self::with_listener(node, snake, false, Rc::default())?.0)
+    }
+
+    pub(crate) fn with_listener(
+        node: &Node<ipc::Service>,
+        snake: u16,
+        listen: bool,
+        counters: Rc<Counters>,
+    ) -> Result<(Self, Option<Listener<ipc::Service>>)> {
+        let service = open_pubsub::<M>(node, snake)?;
+        let subscriber = service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| anyhow!("{e:?}"))
+            .with_context(|| {
+                format!("creating a subscriber on {}", M::TOPIC.service_name(snake))
+            })?;
+        let listener = if listen {
+            let ev = open_event(node, M::TOPIC, snake)?;
+            Some(
+                ev.listener_builder()
+                    .create()
+                    .map_err(|e| anyhow!("{e:?}"))
+                    .with_context(|| {
+                        format!("creating a listener on {}", M::TOPIC.event_name(snake))
+                    })?,
+            )
+        } else {
+            None
+        };
+        Ok((
+            Self {
+                subscriber,
+                _service: service,
+                last_seq: Vec::new(),
+                stats: SubStats::default(),
+                counters,
+            },
+            listener,
+        ))
+    }
+
+    /// The next sample, if any.
+    pub fn recv(&mut self) -> Result<Option<M>> {
+        let Some(sample) = self
+            .subscriber
+            .receive()
+            .map_err(|e| anyhow!("receiving on {}: {e:?}", M::TOPIC))?
+        else {
+            return Ok(None);
+        };
+        let msg = *sample.payload();
+        self.account(sample.origin(), msg.header().seq);
+        Ok(Some(msg))
+    }
+
+    /// Drains the queue and returns the newest sample, if any arrived.
+    pub fn latest(&mut self) -> Result<Option<M>> {
+        let mut last = None;
+        while let Some(m) = self.recv()? {
+            last = Some(m);
+        }
+        Ok(last)
+    }
+
+    fn account(&mut self, origin: UniquePublisherIdKey, seq: u64) {
+        self.stats.received += 1;
+        self.counters.msgs_in.set(self.counters.msgs_in.get() + 1);
+        match self.last_seq.iter_mut().find(|(o, _)| *o == origin) {
+            Some((_, last)) => {
+                if seq == *last {
+                    self.stats.duplicated += 1;
+                } else if seq < *last {
+                    self.stats.out_of_order += 1;
+                } else {
+                    self.stats.lost += seq - *last - 1;
+                    *last = seq;
+                }
+            }
+            None => self.last_seq.push((origin, seq)),
+        }
+    }
+
+    pub fn stats(&self) -> SubStats {
+        self.stats
+    }
+}
