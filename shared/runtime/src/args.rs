@@ -23,11 +23,39 @@ pub struct CommonArgs {
     /// Sleep between polling passes in `--wait poll`, µs; 0 spins.
     #[arg(long, default_value_t = 200, env = "SRS_POLL_INTERVAL_US")]
     pub poll_interval_us: u64,
+    /// Header stamps: `monotonic` (CLOCK_MONOTONIC at publish) or `source` (the stamp of the
+    /// input a message was computed from: the sim clock in a faster-than-real-time run).
+    #[arg(long, value_enum, default_value_t = ClockMode::Monotonic, env = "SRS_CLOCK")]
+    pub clock: ClockMode,
+}
+
+/// What header stamps mean in a pipeline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ClockMode {
+    Monotonic,
+    Source,
+}
+
+impl ClockMode {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ClockMode::Monotonic => "monotonic",
+            ClockMode::Source => "source",
+        }
+    }
 }
 
 impl CommonArgs {
     pub fn poll_interval(&self) -> Duration {
         Duration::from_micros(self.poll_interval_us)
+    }
+
+    /// The stamp for a message computed from an input stamped `input_ns`.
+    pub fn stamp_for(&self, input_ns: u64) -> u64 {
+        match self.clock {
+            ClockMode::Monotonic => crate::clock::now_ns(),
+            ClockMode::Source => input_ns,
+        }
     }
 
     /// The same settings as command-line arguments, for starting child processes.
@@ -43,6 +71,8 @@ impl CommonArgs {
             self.wait.as_str().into(),
             "--poll-interval-us".into(),
             self.poll_interval_us.to_string(),
+            "--clock".into(),
+            self.clock.as_str().into(),
         ];
         if let Some(c) = &self.config {
             v.push("--config".into());
@@ -61,6 +91,7 @@ impl Default for CommonArgs {
             log_format: LogFormat::Text,
             wait: WaitMode::Event,
             poll_interval_us: 200,
+            clock: ClockMode::Monotonic,
         }
     }
 }

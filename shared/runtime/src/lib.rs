@@ -18,7 +18,7 @@ mod clock;
 mod ports;
 mod shell;
 
-pub use args::{CommonArgs, LogFormat, WaitMode};
+pub use args::{ClockMode, CommonArgs, LogFormat, WaitMode};
 pub use cleanup::{cleanup_dead_nodes, cleanup_prefix};
 pub use clock::now_ns;
 pub use ports::{Pub, Sub, SubStats, iox_config, open_pubsub};

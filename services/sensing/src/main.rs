@@ -1,0 +1,84 @@
+//! The sensing role: telemetry + mocap → snake state.
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use serde::Deserialize;
+use srs_msgs::{MocapFrame, SnakeState, Telemetry};
+use srs_runtime::{CommonArgs, Flow, Shell, init_tracing};
+use srs_sensing::{Sensing, SensingConfig};
+
+#[derive(Parser)]
+#[command(
+    version,
+    about = "SRS sensing: telemetry and motion capture to snake state"
+)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+}
+
+/// `--config` file; every field optional.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ConfigFile {
+    /// Heading/speed window before a gait period was measured, s.
+    default_window: Option<f64>,
+    /// Mocap older than this leaves the pose invalid, s.
+    pose_timeout: Option<f64>,
+}
+
+fn load_config(args: &CommonArgs) -> Result<SensingConfig> {
+    let mut cfg = SensingConfig::default();
+    let Some(path) = &args.config else {
+        return Ok(cfg);
+    };
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading sensing config {}", path.display()))?;
+    let file: ConfigFile = toml::from_str(&text)
+        .with_context(|| format!("parsing sensing config {}", path.display()))?;
+    for (name, v) in [
+        ("default_window", file.default_window),
+        ("pose_timeout", file.pose_timeout),
+    ] {
+        if let Some(v) = v
+            && !(v.is_finite() && v > 0.0)
+        {
+            anyhow::bail!(
+                "sensing config {}: {name} must be a positive number of seconds, got {v}",
+                path.display()
+            );
+        }
+    }
+    cfg.default_window = file.default_window.unwrap_or(cfg.default_window);
+    cfg.pose_timeout = file.pose_timeout.unwrap_or(cfg.pose_timeout);
+    Ok(cfg)
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    init_tracing(args.common.log_format);
+    let cfg = load_config(&args.common)?;
+    let mut shell = Shell::new("sensing", "sensing", &args.common)?;
+    let mut telemetry = shell.subscriber::<Telemetry>()?;
+    let mut mocap = shell.subscriber::<MocapFrame>()?;
+    let mut state = shell.publisher::<SnakeState>()?;
+    let mut sensing = Sensing::new(cfg);
+    let common = args.common.clone();
+    shell.run(|ctx| {
+        // Mocap first, so the state published for a telemetry sample has the newest pose.
+        while let Some(m) = mocap.recv()? {
+            if let Err(e) = sensing.on_mocap(&m) {
+                ctx.report_error(&e.into());
+            }
+        }
+        while let Some(t) = telemetry.recv()? {
+            match sensing.on_telemetry(&t) {
+                Ok(s) => {
+                    state.send_at(s, common.stamp_for(t.header.stamp_ns))?;
+                }
+                Err(e) => ctx.report_error(&e.into()),
+            }
+        }
+        Ok(Flow::Continue)
+    })
+}
