@@ -1,0 +1,358 @@
+//! Waypoint tracking, paper §5.1 and Eq. 7:
+//!
+//! `φ = wrap(atan2(y_w − y, x_w − x) − θ)`, clamped to the calibrated offset range [−0.3, 0.3].
+//!
+//! Each node of the planned path is a waypoint; the tracker steers at the current one and moves
+//! to the next once the centroid is within the proximity threshold of it, or has passed it (the
+//! line through the waypoint perpendicular to the path), so a snake that swings wide of a
+//! waypoint does not turn back for it. It finishes at the last waypoint. A positive φ turns the
+//! snake counter-clockwise (left), as in the simulator and Eq. 1.
+//!
+//! An optional rate limit on φ (rad of offset per second) is the paper's own suggestion for the
+//! overshoot after large steering changes (§5.3); it is off by default.
+
+use serde::Deserialize;
+use srs_msgs::{Path, PathNode, PathStatus, Pose, TrackStatus, wrap_angle};
+
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackerConfig {
+    /// Distance at which a waypoint counts as reached, m.
+    pub proximity: f64,
+    /// Largest |φ| (the calibrated range).
+    pub phi_limit: f64,
+    /// Largest change of φ per second; `None` = no limit.
+    pub phi_rate_limit: Option<f64>,
+    /// Also advance when the centroid has passed the waypoint along the path.
+    pub advance_when_passed: bool,
+    /// Give up (status failed) when the centroid is farther than this from the path, m.
+    pub max_cross_track: f64,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        Self {
+            proximity: 0.1,
+            phi_limit: 0.3,
+            phi_rate_limit: None,
+            advance_when_passed: true,
+            max_cross_track: 1.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrackerError {
+    #[error("tracker.{field}: {value} {why}")]
+    Config {
+        field: &'static str,
+        value: f64,
+        why: &'static str,
+    },
+    #[error("path {request_id}: {why}")]
+    BadPath { request_id: u64, why: String },
+    #[error("pose ({x}, {y}, {theta}) is not finite")]
+    BadPose { x: f64, y: f64, theta: f64 },
+}
+
+impl TrackerConfig {
+    pub fn validate(&self) -> Result<(), TrackerError> {
+        let bad = |field, value, why| Err(TrackerError::Config { field, value, why });
+        if !(self.proximity.is_finite() && self.proximity > 0.0) {
+            return bad("proximity", self.proximity, "must be > 0 m");
+        }
+        if !(self.phi_limit.is_finite() && self.phi_limit > 0.0 && self.phi_limit <= 1.0) {
+            return bad("phi_limit", self.phi_limit, "must be in (0, 1]");
+        }
+        if let Some(r) = self.phi_rate_limit
+            && !(r.is_finite() && r > 0.0)
+        {
+            return bad("phi_rate_limit", r, "must be > 0 per second");
+        }
+        if !(self.max_cross_track.is_finite() && self.max_cross_track > 0.0) {
+            return bad("max_cross_track", self.max_cross_track, "must be > 0 m");
+        }
+        Ok(())
+    }
+}
+
+/// What the tracker says after one update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Output {
+    pub phi: f64,
+    pub waypoint: usize,
+    pub cross_track: f64,
+    pub status: TrackStatus,
+}
+
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    cfg: TrackerConfig,
+    nodes: Vec<PathNode>,
+    request_id: u64,
+    /// Index of the waypoint being approached.
+    current: usize,
+    status: TrackStatus,
+    phi: f64,
+    last_t: Option<f64>,
+}
+
+impl Tracker {
+    pub fn new(cfg: TrackerConfig) -> Result<Self, TrackerError> {
+        cfg.validate()?;
+        Ok(Self {
+            cfg,
+            nodes: Vec::new(),
+            request_id: 0,
+            current: 0,
+            status: TrackStatus::Idle,
+            phi: 0.0,
+            last_t: None,
+        })
+    }
+
+    pub fn request_id(&self) -> u64 {
+        self.request_id
+    }
+
+    pub fn waypoints(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// Takes a planned path. The same request again is ignored (so a republished path does not
+    /// restart the tracking); `resume_at` continues from that waypoint (warm restart).
+    pub fn set_path(
+        &mut self,
+        path: &Path,
+        resume_at: Option<usize>,
+    ) -> Result<bool, TrackerError> {
+        if path.request_id == self.request_id && !self.nodes.is_empty() {
+            return Ok(false);
+        }
+        let bad = |why: String| TrackerError::BadPath {
+            request_id: path.request_id,
+            why,
+        };
+        if path.status() != PathStatus::Ok {
+            return Err(bad(format!(
+                "not a planned path (status {:?}): {}",
+                path.status(),
+                path.reason
+            )));
+        }
+        let nodes = path.nodes();
+        if nodes.len() < 2 {
+            return Err(bad(format!(
+                "{} nodes; a path needs at least 2",
+                nodes.len()
+            )));
+        }
+        if let Some(i) = nodes.iter().position(|n| !n.pose.is_finite()) {
+            return Err(bad(format!("node {i} has a non-finite pose")));
+        }
+        self.nodes = nodes.to_vec();
+        self.request_id = path.request_id;
+        // Node 0 is the start pose: steer at node 1 first.
+        self.current = resume_at.unwrap_or(1).clamp(1, self.nodes.len() - 1);
+        self.status = TrackStatus::Tracking;
+        Ok(true)
+    }
+
+    /// Distance from the centroid to the path polyline, m.
+    pub fn cross_track(&self, x: f64, y: f64) -> f64 {
+        self.nodes
+            .windows(2)
+            .map(|w| {
+                let (a, b) = (w[0].pose, w[1].pose);
+                let (dx, dy) = (b.x - a.x, b.y - a.y);
+                let len2 = dx * dx + dy * dy;
+                let s = if len2 > 0.0 {
+                    (((x - a.x) * dx + (y - a.y) * dy) / len2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                ((x - a.x - s * dx).powi(2) + (y - a.y - s * dy).powi(2)).sqrt()
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    fn reached(&self, i: usize, x: f64, y: f64) -> bool {
+        let w = self.nodes[i].pose;
+        if ((x - w.x).powi(2) + (y - w.y).powi(2)).sqrt() <= self.cfg.proximity {
+            return true;
+        }
+        if !self.cfg.advance_when_passed {
+            return false;
+        }
+        // Past the line through w perpendicular to the path's direction there.
+        let prev = self.nodes[i - 1].pose;
+        let (dx, dy) = (w.x - prev.x, w.y - prev.y);
+        (x - w.x) * dx + (y - w.y) * dy > 0.0
+    }
+
+    /// One tracking step at time `t` (s) from the centroid pose.
+    pub fn update(&mut self, pose: Pose, t: f64) -> Result<Output, TrackerError> {
+        if !pose.is_finite() || !t.is_finite() {
+            return Err(TrackerError::BadPose {
+                x: pose.x,
+                y: pose.y,
+                theta: pose.theta,
+            });
+        }
+        let dt = self.last_t.map_or(0.0, |l| (t - l).max(0.0));
+        self.last_t = Some(t);
+        if self.status != TrackStatus::Tracking {
+            return Ok(self.output(0.0, f64::NAN));
+        }
+        while self.current < self.nodes.len() && self.reached(self.current, pose.x, pose.y) {
+            self.current += 1;
+        }
+        let cross = self.cross_track(pose.x, pose.y);
+        if self.current >= self.nodes.len() {
+            self.current = self.nodes.len() - 1;
+            self.status = TrackStatus::Done;
+            self.phi = 0.0;
+            return Ok(self.output(0.0, cross));
+        }
+        if cross > self.cfg.max_cross_track {
+            self.status = TrackStatus::Failed;
+            self.phi = 0.0;
+            return Ok(self.output(0.0, cross));
+        }
+        let w = self.nodes[self.current].pose;
+        // Eq. 7.
+        let target = wrap_angle((w.y - pose.y).atan2(w.x - pose.x) - pose.theta)
+            .clamp(-self.cfg.phi_limit, self.cfg.phi_limit);
+        self.phi = match self.cfg.phi_rate_limit {
+            Some(rate) if dt > 0.0 => self.phi + (target - self.phi).clamp(-rate * dt, rate * dt),
+            _ => target,
+        };
+        Ok(self.output(self.phi, cross))
+    }
+
+    fn output(&self, phi: f64, cross_track: f64) -> Output {
+        Output {
+            phi,
+            waypoint: self.current,
+            cross_track,
+            status: self.status,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn straight_path(n: usize) -> Path {
+        let nodes: Vec<PathNode> = (0..n)
+            .map(|i| PathNode {
+                pose: Pose::new(0.12 * i as f64, 0.0, 0.0),
+                t: i as f64,
+                ..Default::default()
+            })
+            .collect();
+        Path::new(0, 7, &nodes).unwrap()
+    }
+
+    #[test]
+    fn eq7_steers_toward_the_waypoint() {
+        let mut tr = Tracker::new(TrackerConfig::default()).unwrap();
+        tr.set_path(&straight_path(10), None).unwrap();
+        // Below the path, heading along it: the waypoint is to the left → positive φ.
+        let o = tr.update(Pose::new(0.0, -0.02, 0.0), 0.0).unwrap();
+        let expect = (0.02f64).atan2(0.12);
+        assert!((o.phi - expect).abs() < 1e-12, "{o:?}");
+        assert_eq!(o.waypoint, 1);
+        assert!((o.cross_track - 0.02).abs() < 1e-12);
+        // Facing away: clamped to the calibrated range.
+        let o = tr.update(Pose::new(0.0, -0.05, -2.0), 0.1).unwrap();
+        assert_eq!(o.phi, 0.3);
+    }
+
+    #[test]
+    fn advances_and_finishes() {
+        let mut tr = Tracker::new(TrackerConfig::default()).unwrap();
+        tr.set_path(&straight_path(5), None).unwrap();
+        let mut last = None;
+        for k in 0..100 {
+            let o = tr
+                .update(Pose::new(0.01 * k as f64, 0.0, 0.0), k as f64 * 0.1)
+                .unwrap();
+            last = Some(o);
+            if o.status == TrackStatus::Done {
+                break;
+            }
+        }
+        let o = last.unwrap();
+        assert_eq!(o.status, TrackStatus::Done);
+        assert_eq!(o.waypoint, 4);
+        // The same path again does not restart; a resumed one starts where it was.
+        assert!(!tr.set_path(&straight_path(5), None).unwrap());
+        let mut again = Tracker::new(TrackerConfig::default()).unwrap();
+        again.set_path(&straight_path(5), Some(3)).unwrap();
+        assert_eq!(
+            again
+                .update(Pose::new(0.0, 0.0, 0.0), 0.0)
+                .unwrap()
+                .waypoint,
+            3
+        );
+    }
+
+    #[test]
+    fn rate_limit_slows_phi() {
+        let cfg = TrackerConfig {
+            phi_rate_limit: Some(0.5),
+            ..TrackerConfig::default()
+        };
+        let mut tr = Tracker::new(cfg).unwrap();
+        tr.set_path(&straight_path(10), None).unwrap();
+        tr.update(Pose::new(0.0, 0.0, 0.0), 0.0).unwrap();
+        let o = tr.update(Pose::new(0.0, 0.0, -1.0), 0.1).unwrap();
+        assert!((o.phi - 0.05).abs() < 1e-12, "{o:?}");
+    }
+
+    #[test]
+    fn bad_input_is_named() {
+        let mut tr = Tracker::new(TrackerConfig::default()).unwrap();
+        let failed = Path::failed(0, 3, "goal inside obstacle 1");
+        let e = tr.set_path(&failed, None).unwrap_err().to_string();
+        assert!(e.contains("goal inside obstacle 1"), "{e}");
+        assert!(
+            tr.set_path(&Path::new(0, 4, &[PathNode::default()]).unwrap(), None)
+                .is_err()
+        );
+        assert!(tr.update(Pose::new(f64::NAN, 0.0, 0.0), 0.0).is_err());
+        assert_eq!(
+            tr.update(Pose::new(0.0, 0.0, 0.0), 0.0).unwrap().status,
+            TrackStatus::Idle
+        );
+        assert!(
+            Tracker::new(TrackerConfig {
+                proximity: 0.0,
+                ..Default::default()
+            })
+            .is_err()
+        );
+    }
+
+    #[test]
+    fn far_off_the_path_fails() {
+        let mut tr = Tracker::new(TrackerConfig::default()).unwrap();
+        tr.set_path(&straight_path(10), None).unwrap();
+        let o = tr.update(Pose::new(0.5, 2.0, 0.0), 0.0).unwrap();
+        assert_eq!(o.status, TrackStatus::Failed);
+    }
+
+    proptest! {
+        #[test]
+        fn phi_is_always_in_range(x in -5.0f64..5.0, y in -5.0f64..5.0, th in -10.0f64..10.0) {
+            let mut tr = Tracker::new(TrackerConfig { max_cross_track: 100.0, ..Default::default() }).unwrap();
+            tr.set_path(&straight_path(10), None).unwrap();
+            let o = tr.update(Pose::new(x, y, th), 0.0).unwrap();
+            prop_assert!(o.phi.abs() <= 0.3 + 1e-12);
+        }
+    }
+}
