@@ -1,0 +1,216 @@
+//! `srs-sim`: the simulator standing in for the radio link (the `link` role). It runs the snake
+//! dynamics in real time or faster, honours gait commands exactly as the robot would (the
+//! robot's dead man included), and publishes what the robot and the motion-capture system would:
+//! telemetry at 60 Hz and marker frames at 120 Hz, plus the scenario's world.
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use srs_msgs::{Circle, GaitCommand, MocapFrame, Telemetry, World, WorldSpec};
+use srs_runtime::{CommonArgs, Flow, Pub, Shell, Sub, init_tracing, now_ns};
+use srs_scenario::Scenario;
+use srs_sim::robot::{apply_command, mocap, telemetry};
+use srs_sim::{Pose, Sim, SimParams};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+#[derive(Parser)]
+#[command(
+    version,
+    about = "SRS simulator: the snake's dynamics in place of the radio link"
+)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Simulator parameters (TOML; default: the built-in set, services/sim/params/default.toml).
+    #[arg(long)]
+    params: Option<PathBuf>,
+    /// Scenario file: start pose, seed, variation and obstacles.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Sim seconds per wall second; 0 runs as fast as the CPU allows.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Snakes served by this process, e.g. `0..4` (default: the one of --snake).
+    #[arg(long)]
+    snakes: Option<String>,
+    /// Seed of the fabrication variations and sensor noise (default: the scenario's, else 1).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Integration step, s (at most 1 ms).
+    #[arg(long, default_value_t = 0.001)]
+    dt: f64,
+}
+
+fn parse_snakes(spec: &str) -> Result<Vec<u16>> {
+    let bad = || format!("--snakes {spec:?}: expected N, A..B (B excluded) or A..=B");
+    if let Some((a, b)) = spec.split_once("..") {
+        let a: u16 = a.trim().parse().with_context(bad)?;
+        let (b, inclusive) = match b.strip_prefix('=') {
+            Some(b) => (b, true),
+            None => (b, false),
+        };
+        let b: u16 = b.trim().parse().with_context(bad)?;
+        let v: Vec<u16> = if inclusive {
+            (a..=b).collect()
+        } else {
+            (a..b).collect()
+        };
+        if v.is_empty() {
+            bail!("{}: the range is empty", bad());
+        }
+        Ok(v)
+    } else {
+        Ok(vec![spec.trim().parse().with_context(bad)?])
+    }
+}
+
+struct Snake {
+    id: u16,
+    sim: Sim,
+    telemetry: Pub<Telemetry>,
+    mocap: Pub<MocapFrame>,
+    commands: Sub<GaitCommand>,
+    next_telemetry: f64,
+    next_mocap: f64,
+    cmd_seq: u64,
+    mocap_frame: u64,
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    init_tracing(args.common.log_format);
+    if !(args.speed.is_finite() && args.speed >= 0.0) {
+        bail!(
+            "--speed {}: must be >= 0 (0 = as fast as possible)",
+            args.speed
+        );
+    }
+    let scenario = args
+        .scenario
+        .as_ref()
+        .map(|p| Scenario::load(p).with_context(|| format!("loading scenario {}", p.display())))
+        .transpose()?;
+    let mut params = match &args.params {
+        Some(p) => {
+            SimParams::load(p).with_context(|| format!("loading sim params {}", p.display()))?
+        }
+        None => SimParams::default(),
+    };
+    if let Some(v) = scenario.as_ref().and_then(|s| s.variation.as_ref()) {
+        params = params.with_variation(v.chamber_gain, v.flow_rate);
+    }
+    params.validate()?;
+    let seed = args
+        .seed
+        .or(scenario.as_ref().and_then(|s| s.seed))
+        .unwrap_or(1);
+    let snakes = match &args.snakes {
+        Some(s) => parse_snakes(s)?,
+        None => vec![args.common.snake],
+    };
+    let tel_period = 1.0 / params.sensors.telemetry_rate_hz;
+    let mocap_period = 1.0 / params.sensors.mocap_rate_hz;
+
+    let mut shell = Shell::new("link", "sim", &args.common)?;
+    shell.set_tick(Duration::from_millis(1));
+    let world = scenario.as_ref().and_then(|s| {
+        let a = s.arena.as_ref()?;
+        let obstacles: Vec<Circle> = s
+            .obstacle_list()
+            .iter()
+            .map(|o| Circle {
+                x: o.center[0],
+                y: o.center[1],
+                r: o.radius(),
+            })
+            .collect();
+        Some(WorldSpec::new(a.min, a.max, &obstacles))
+    });
+    let world = world.transpose()?;
+    let mut worlds = Vec::new();
+    let mut fleet = Vec::new();
+    for (k, &id) in snakes.iter().enumerate() {
+        let mut sim = Sim::new(params.clone(), seed.wrapping_add(k as u64))?;
+        if let Some(p) = scenario.as_ref().and_then(|s| s.start.as_ref()) {
+            sim.set_pose(Pose {
+                x: p.x,
+                y: p.y,
+                theta: p.theta,
+            })?;
+        }
+        if let Some(w) = world {
+            let mut wp = shell.publisher_for::<World>(id)?;
+            wp.send(World {
+                world: w,
+                ..Default::default()
+            })?;
+            worlds.push(wp);
+        }
+        fleet.push(Snake {
+            id,
+            sim,
+            telemetry: shell.publisher_for(id)?,
+            mocap: shell.publisher_for(id)?,
+            commands: shell.subscriber_for(id)?,
+            next_telemetry: 0.0,
+            next_mocap: 0.0,
+            cmd_seq: 0,
+            mocap_frame: 0,
+        });
+    }
+    tracing::info!(snakes = ?snakes, speed = args.speed, seed, "simulating");
+    let dt = args.dt;
+    let speed = args.speed;
+    let realtime = speed == 1.0;
+    let epoch_ns = now_ns();
+    let start = Instant::now();
+    shell.run(|ctx| {
+        let wall = start.elapsed().as_secs_f64();
+        // As fast as possible: a slice of sim time per pass, so commands still get read.
+        let target = if speed == 0.0 {
+            fleet.first().map_or(0.0, |s| s.sim.time()) + 0.02
+        } else {
+            wall * speed
+        };
+        for s in &mut fleet {
+            while let Some(c) = s.commands.recv()? {
+                match apply_command(&mut s.sim, &c) {
+                    Ok(()) => s.cmd_seq = c.header.seq,
+                    Err(e) => ctx.report_error(&anyhow::anyhow!(
+                        "snake {}: command seq {} refused: {e}",
+                        s.id,
+                        c.header.seq
+                    )),
+                }
+            }
+            while s.sim.time() + dt * 0.5 < target {
+                s.sim.step(dt)?;
+                let t = s.sim.time();
+                let stamp = if realtime {
+                    now_ns()
+                } else {
+                    epoch_ns + (t * 1e9) as u64
+                };
+                if t + 1e-9 >= s.next_mocap {
+                    s.next_mocap += mocap_period;
+                    s.mocap_frame += 1;
+                    let mut m = mocap(&mut s.sim, s.id, s.mocap_frame)?;
+                    m.capture_ns = stamp;
+                    s.mocap.send_at(m, stamp)?;
+                }
+                if t + 1e-9 >= s.next_telemetry {
+                    s.next_telemetry += tel_period;
+                    let tel = telemetry(&mut s.sim, s.id, s.cmd_seq)?;
+                    s.telemetry.send_at(tel, stamp)?;
+                }
+            }
+        }
+        if speed > 0.0 {
+            // Wake for the next step due.
+            ctx.wake_at(start + Duration::from_secs_f64((target + dt) / speed));
+        } else {
+            ctx.wake_at(ctx.now);
+        }
+        Ok(Flow::Continue)
+    })
+}
