@@ -1,0 +1,38 @@
+//! Path planner of the SRS base station (paper §5, DESIGN §4): motion primitives of Eq. 6, the
+//! adaptive bounding box with exact collision tests, and two planners behind [`Planner`]:
+//! [`PaperPlanner`] (`paper`, the greedy alternation of Fig. 6) and [`AStarPlanner`] (`astar`, a
+//! bidirectional A* over a discretised (x, y, theta) lattice). [`study`] runs the Fig. 7-8 study;
+//! [`svg`] draws a plan or a study.
+//!
+//! Pure and deterministic: no IPC, no clocks except the optional wall-clock limit of a request.
+//!
+//! ```
+//! use srs_planner::{Planner, Problem, planner_by_name};
+//! use srs_scenario::Scenario;
+//!
+//! let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../deploy/scenarios/fig9.toml");
+//! let scenario = Scenario::load(path).unwrap();
+//! let problem = Problem::from_scenario(&scenario).unwrap();
+//! let plan = planner_by_name("astar").unwrap().plan(&problem).unwrap();
+//! plan.verify(&problem).unwrap(); // every box collision-free, end within the goal tolerances
+//! assert!(plan.poses.len() <= srs_planner::MAX_PATH_NODES);
+//! let _svg = srs_planner::svg::plan_svg(&problem, Some(&plan), 800).unwrap();
+//! ```
+
+pub mod astar;
+pub mod dubins;
+pub mod geometry;
+pub mod paper;
+mod plan;
+pub mod study;
+pub mod svg;
+
+pub use astar::{AStarConfig, AStarPlanner};
+pub use dubins::dubins_length;
+pub use geometry::{Footprint, Pose, World, step_pose, wrap_angle};
+pub use paper::{PaperConfig, PaperPlanner};
+pub use plan::{PLANNER_NAMES, Plan, PlanError, PlanSegment, Planner, Problem, planner_by_name};
+pub use srs_scenario::{MAX_OBSTACLES, MAX_PATH_NODES};
+
+#[cfg(test)]
+mod tests;
