@@ -1,0 +1,438 @@
+//! The controller role (DESIGN §1): snake state and steering in, gait commands out. Two laws
+//! serve it, chosen by the pipeline file: the ILC of paper §4 (Eq. 5, learning once per gait
+//! period) and the appendix's PID baseline (tracking a sinusoid at the control rate).
+//!
+//! Pure: the binaries `srs-ilc` and `srs-pid` wire it to iceoryx2.
+
+use serde::Deserialize;
+use srs_control::ilc::{Ilc, IlcConfig, IlcError, IlcStage};
+use srs_control::pid::{PidError, PidGains, SinusoidPid};
+use srs_msgs::{ControllerKind, GaitCommand, MAX_MODULES, SnakeState, Steering, TrackStatus};
+use std::path::Path;
+
+/// Gait settings shared by both laws (`[gait]` in the config file).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GaitConfig {
+    /// Hz
+    pub frequency: f64,
+    /// rad between neighbouring modules
+    pub phase_delay: f64,
+    pub modules: usize,
+    /// Steering offset used until a tracker sends one.
+    pub phi: f64,
+    /// Run the gait from the start (false: wait for steering).
+    pub enable: bool,
+    /// Commands per second (the link's dead man needs one every 250 ms).
+    pub command_rate: f64,
+    /// Stop the gait when the tracker reports done or failed.
+    pub stop_when_done: bool,
+}
+
+impl Default for GaitConfig {
+    fn default() -> Self {
+        Self {
+            frequency: 1.5,
+            phase_delay: core::f64::consts::FRAC_PI_2,
+            modules: 4,
+            phi: 0.0,
+            enable: true,
+            command_rate: 30.0,
+            stop_when_done: true,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IlcSection {
+    pub gain: f32,
+    pub open_loop_periods: f32,
+    pub initial_duty: f32,
+    /// Fixed straight amplitude, rad (default: the smallest one observed).
+    pub desired: Option<f32>,
+}
+
+impl Default for IlcSection {
+    fn default() -> Self {
+        Self {
+            gain: 0.3,
+            open_loop_periods: 1.5,
+            initial_duty: 1.0,
+            desired: None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainsToml {
+    pub kp: f32,
+    pub ki: f32,
+    pub kd: f32,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PidSection {
+    /// Reference amplitude, rad.
+    pub amplitude: f32,
+    /// One set for every module, or one per module head to tail.
+    pub gains: Vec<GainsToml>,
+}
+
+impl Default for PidSection {
+    fn default() -> Self {
+        Self {
+            amplitude: 0.7,
+            gains: vec![GainsToml {
+                kp: 2.0,
+                ki: 2.0,
+                kd: 0.02,
+            }],
+        }
+    }
+}
+
+/// The controller config file.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    pub gait: GaitConfig,
+    pub ilc: IlcSection,
+    pub pid: PidSection,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ControllerError {
+    #[error("controller config {path}: {message}")]
+    Config { path: String, message: String },
+    #[error("gait.{field}: {message}")]
+    Gait {
+        field: &'static str,
+        message: String,
+    },
+    #[error("{0}")]
+    Ilc(IlcError),
+    #[error("{0}")]
+    Pid(PidError),
+    #[error("snake state seq {seq}: {n} modules, the controller drives {expected}")]
+    Modules { seq: u64, n: usize, expected: usize },
+}
+
+impl ControllerConfig {
+    pub fn load(path: &Path) -> Result<Self, ControllerError> {
+        let err = |message: String| ControllerError::Config {
+            path: path.display().to_string(),
+            message,
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
+        let cfg: Self = toml::from_str(&text).map_err(|e| err(e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    pub fn validate(&self) -> Result<(), ControllerError> {
+        let g = &self.gait;
+        let bad = |field, message: String| Err(ControllerError::Gait { field, message });
+        if !(g.frequency.is_finite() && g.frequency > 0.0 && g.frequency <= 10.0) {
+            return bad("frequency", format!("{} Hz outside (0, 10]", g.frequency));
+        }
+        if !g.phase_delay.is_finite() {
+            return bad("phase_delay", format!("{} is not finite", g.phase_delay));
+        }
+        if g.modules == 0 || g.modules > MAX_MODULES {
+            return bad(
+                "modules",
+                format!("{} outside 1..={MAX_MODULES}", g.modules),
+            );
+        }
+        if !(g.phi.is_finite() && g.phi.abs() <= 1.0) {
+            return bad("phi", format!("{} outside [-1, 1]", g.phi));
+        }
+        // Slower than 4 Hz starves the link's 250 ms dead man.
+        if !(g.command_rate.is_finite() && (4.0..=1000.0).contains(&g.command_rate)) {
+            return bad(
+                "command_rate",
+                format!("{} Hz outside [4, 1000]", g.command_rate),
+            );
+        }
+        Ok(())
+    }
+
+    pub fn ilc_config(&self) -> IlcConfig {
+        IlcConfig {
+            modules: self.gait.modules,
+            gain: self.ilc.gain,
+            open_loop_periods: self.ilc.open_loop_periods,
+            initial_duty: self.ilc.initial_duty,
+            fixed_desired: self.ilc.desired,
+        }
+    }
+}
+
+enum Law {
+    Ilc(Ilc),
+    Pid {
+        pid: SinusoidPid,
+        duty_pos: [f32; MAX_MODULES],
+        duty_neg: [f32; MAX_MODULES],
+        last_t: Option<u64>,
+    },
+}
+
+/// The controller state machine of one snake.
+pub struct Controller {
+    gait: GaitConfig,
+    law: Law,
+    phi: f64,
+    enabled: bool,
+    last_period: u32,
+    /// origin_ns of the newest input, carried into the command (end-to-end latency).
+    origin_ns: u64,
+}
+
+/// Steering offsets the ILC's amplitude targets are defined for (paper §5.3).
+const PHI_LIMIT: f64 = 0.3;
+
+impl Controller {
+    pub fn ilc(cfg: &ControllerConfig) -> Result<Self, ControllerError> {
+        cfg.validate()?;
+        let ilc = Ilc::new(cfg.ilc_config()).map_err(ControllerError::Ilc)?;
+        Ok(Self::with_law(cfg, Law::Ilc(ilc)))
+    }
+
+    pub fn pid(cfg: &ControllerConfig) -> Result<Self, ControllerError> {
+        cfg.validate()?;
+        let gains: Vec<PidGains> = cfg
+            .pid
+            .gains
+            .iter()
+            .map(|g| PidGains {
+                kp: g.kp,
+                ki: g.ki,
+                kd: g.kd,
+            })
+            .collect();
+        let pid = SinusoidPid::new(cfg.gait.modules, cfg.pid.amplitude, &gains)
+            .map_err(ControllerError::Pid)?;
+        Ok(Self::with_law(
+            cfg,
+            Law::Pid {
+                pid,
+                duty_pos: [0.5; MAX_MODULES],
+                duty_neg: [0.5; MAX_MODULES],
+                last_t: None,
+            },
+        ))
+    }
+
+    fn with_law(cfg: &ControllerConfig, law: Law) -> Self {
+        Self {
+            gait: cfg.gait,
+            law,
+            phi: cfg.gait.phi,
+            enabled: cfg.gait.enable,
+            last_period: 0,
+            origin_ns: 0,
+        }
+    }
+
+    pub fn ilc_stage(&self) -> Option<IlcStage> {
+        match &self.law {
+            Law::Ilc(i) => Some(i.stage()),
+            Law::Pid { .. } => None,
+        }
+    }
+
+    /// Whether a command should go out right away (the PID acts on every sample).
+    pub fn acts_per_sample(&self) -> bool {
+        matches!(self.law, Law::Pid { .. })
+    }
+
+    pub fn on_state(&mut self, s: &SnakeState) -> Result<(), ControllerError> {
+        let n = s.n_modules as usize;
+        if n != self.gait.modules {
+            return Err(ControllerError::Modules {
+                seq: s.header.seq,
+                n,
+                expected: self.gait.modules,
+            });
+        }
+        self.origin_ns = s.header.origin_ns;
+        match &mut self.law {
+            Law::Ilc(ilc) => {
+                if s.amplitudes_valid != 0 && s.period > self.last_period {
+                    self.last_period = s.period;
+                    let to32 = |a: &[f64]| {
+                        let mut o = [0f32; MAX_MODULES];
+                        for (d, v) in o.iter_mut().zip(a) {
+                            *d = *v as f32;
+                        }
+                        o
+                    };
+                    let (ap, an) = (to32(&s.amp_pos[..n]), to32(&s.amp_neg[..n]));
+                    ilc.on_period(s.period, &ap[..n], &an[..n], self.phi as f32)
+                        .map_err(ControllerError::Ilc)?;
+                }
+            }
+            Law::Pid {
+                pid,
+                duty_pos,
+                duty_neg,
+                last_t,
+            } => {
+                let dt = last_t.map_or(1.0 / 60.0, |t| {
+                    (s.header.stamp_ns.saturating_sub(t) as f64 * 1e-9).clamp(1e-4, 0.1)
+                });
+                *last_t = Some(s.header.stamp_ns);
+                let mut angles = [0f32; MAX_MODULES];
+                for (d, v) in angles.iter_mut().zip(&s.angle[..n]) {
+                    *d = *v as f32;
+                }
+                pid.update(
+                    s.gait_phase as f32,
+                    self.gait.phase_delay as f32,
+                    &angles[..n],
+                    dt as f32,
+                    duty_pos,
+                    duty_neg,
+                );
+            }
+        }
+        Ok(())
+    }
+
+    pub fn on_steering(&mut self, s: &Steering) {
+        if s.phi.is_finite() {
+            self.phi = s.phi.clamp(-PHI_LIMIT, PHI_LIMIT);
+        }
+        match TrackStatus::from_u8(s.status) {
+            TrackStatus::Tracking => self.enabled = true,
+            TrackStatus::Done | TrackStatus::Failed if self.gait.stop_when_done => {
+                self.enabled = false
+            }
+            _ => {}
+        }
+    }
+
+    /// The command to send now.
+    pub fn command(&self, snake: u16) -> GaitCommand {
+        let n = self.gait.modules;
+        let mut c = GaitCommand::new(snake, n).unwrap_or_default();
+        c.header.origin_ns = self.origin_ns;
+        c.frequency = self.gait.frequency;
+        c.phase_delay = self.gait.phase_delay;
+        c.enable = u8::from(self.enabled);
+        match &self.law {
+            Law::Ilc(ilc) => {
+                c.controller = ControllerKind::Ilc as u8;
+                c.phi = self.phi;
+                let st = ilc.state();
+                c.iteration = st.iteration;
+                let (dp, dn) = ilc.desired(self.phi as f32);
+                for i in 0..n {
+                    c.duty_pos[i] = st.duty_pos[i] as f64;
+                    c.duty_neg[i] = st.duty_neg[i] as f64;
+                    c.desired_pos[i] = dp as f64;
+                    c.desired_neg[i] = dn as f64;
+                }
+            }
+            Law::Pid {
+                pid,
+                duty_pos,
+                duty_neg,
+                ..
+            } => {
+                c.controller = ControllerKind::Pid as u8;
+                // The PID shapes the wave itself; an offset would bias its reference.
+                c.phi = 0.0;
+                for i in 0..n {
+                    c.duty_pos[i] = duty_pos[i] as f64;
+                    c.duty_neg[i] = duty_neg[i] as f64;
+                    c.desired_pos[i] = pid.amplitude as f64;
+                    c.desired_neg[i] = pid.amplitude as f64;
+                }
+            }
+        }
+        c
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(period: u32, amp: f64) -> SnakeState {
+        let mut s = SnakeState::new(0, 4).unwrap();
+        s.period = period;
+        s.amplitudes_valid = 1;
+        s.amp_pos[..4].fill(amp);
+        s.amp_neg[..4].fill(amp);
+        s
+    }
+
+    #[test]
+    fn ilc_learns_once_per_period() {
+        let mut c = Controller::ilc(&ControllerConfig::default()).unwrap();
+        for p in 1..=3 {
+            c.on_state(&state(p, 0.8)).unwrap();
+        }
+        assert_eq!(c.ilc_stage(), Some(IlcStage::Learning));
+        c.on_state(&state(4, 0.9)).unwrap();
+        // The same period again (60 Hz state) must not learn twice.
+        c.on_state(&state(4, 0.9)).unwrap();
+        let cmd = c.command(0);
+        assert_eq!(cmd.iteration, 1);
+        assert!(
+            (cmd.duty_pos[0] - (1.0 - 0.3 * 0.1)).abs() < 1e-6,
+            "{}",
+            cmd.duty_pos[0]
+        );
+        assert_eq!(cmd.enable, 1);
+        assert_eq!(cmd.controller, ControllerKind::Ilc as u8);
+    }
+
+    #[test]
+    fn steering_sets_phi_and_done_stops_the_gait() {
+        let mut c = Controller::ilc(&ControllerConfig::default()).unwrap();
+        let mut s = Steering::default();
+        s.phi = 0.9;
+        s.status = TrackStatus::Tracking as u8;
+        c.on_steering(&s);
+        assert_eq!(c.command(0).phi, 0.3);
+        s.status = TrackStatus::Done as u8;
+        c.on_steering(&s);
+        assert_eq!(c.command(0).enable, 0);
+    }
+
+    #[test]
+    fn bad_config_and_input_are_named() {
+        let mut cfg = ControllerConfig::default();
+        cfg.gait.command_rate = 1.0;
+        let e = Controller::ilc(&cfg).err().unwrap().to_string();
+        assert!(e.starts_with("gait.command_rate"), "{e}");
+        let mut c = Controller::pid(&ControllerConfig::default()).unwrap();
+        let s = SnakeState::new(0, 3).unwrap();
+        assert!(matches!(
+            c.on_state(&s),
+            Err(ControllerError::Modules { .. })
+        ));
+        let parsed: Result<ControllerConfig, _> = toml::from_str("[gait]\nfrequncy = 1.0");
+        assert!(parsed.unwrap_err().to_string().contains("frequncy"));
+    }
+
+    #[test]
+    fn pid_duties_are_complementary() {
+        let mut c = Controller::pid(&ControllerConfig::default()).unwrap();
+        let mut s = SnakeState::new(0, 4).unwrap();
+        s.gait_phase = 1.0;
+        c.on_state(&s).unwrap();
+        let cmd = c.command(0);
+        for i in 0..4 {
+            assert!((cmd.duty_pos[i] + cmd.duty_neg[i] - 1.0).abs() < 1e-6);
+        }
+        // Reference at phase 1.0 is positive for module 0, so it drives chamber A.
+        assert!(cmd.duty_pos[0] > 0.5);
+    }
+}
