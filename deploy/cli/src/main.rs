@@ -1,6 +1,9 @@
 //! `srs`: the base-station command line.
 
 mod live;
+mod plot;
+mod sim_cmd;
+mod study_cmd;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -66,6 +69,11 @@ enum Cmd {
         #[command(flatten)]
         live: live::LiveArgs,
     },
+    /// Run the simulator open loop and write the centroid path and bending angles (CSV, SVG).
+    Sim(sim_cmd::SimArgs),
+    /// Reproduce a figure of the paper on the simulator (prints a table, writes CSV + SVG).
+    #[command(subcommand)]
+    Study(study_cmd::Study),
     /// List the iceoryx2 nodes of a prefix, alive or dead.
     Nodes {
         #[command(flatten)]
@@ -129,5 +137,7 @@ fn main() -> Result<()> {
             live,
         } => live::hz(&live, &topic, duration, json),
         Cmd::Nodes { live } => live::nodes(&live),
+        Cmd::Sim(a) => sim_cmd::run(&a),
+        Cmd::Study(s) => study_cmd::run(&s),
     }
 }

@@ -155,8 +155,14 @@ impl Launcher {
             config: None,
             ..self.options.common.clone()
         };
+        let base = self.pipeline.base_dir.display().to_string();
         cmd.args(common.to_args())
-            .args(&role.spec.args)
+            .args(
+                role.spec
+                    .args
+                    .iter()
+                    .map(|a| a.replace("{pipeline_dir}", &base)),
+            )
             .env("SRS_ROLE", &role.spec.name)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())

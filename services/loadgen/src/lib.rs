@@ -93,11 +93,12 @@ mod tests {
         let mut s = Schedule::new(1_000, 1000.0).unwrap();
         assert_eq!(s.due(1_000).collect::<Vec<_>>(), vec![1_000]);
         assert_eq!(s.due(1_500_000).count(), 1);
-        // A stall of 10 ms makes ten samples due at once, each with its own intended time.
+        // A stall makes every sample due by then come at once, each with its own intended time.
         let late: Vec<u64> = s.due(12_001_000).collect();
-        assert_eq!(late.len(), 10);
+        assert_eq!(late.len(), 11);
         assert_eq!(late[0], 2_001_000);
-        assert_eq!(s.taken(), 12);
+        assert_eq!(late[10], 12_001_000);
+        assert_eq!(s.taken(), 13);
         assert!(Schedule::new(0, 0.0).is_err());
         assert!(Schedule::new(0, f64::NAN).is_err());
     }
