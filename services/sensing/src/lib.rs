@@ -25,6 +25,13 @@ impl Calibration for RobotAngles {
     }
 }
 
+/// The raw Hall readings through the sensor's calibration curve (the same for every module).
+impl Calibration for srs_control::hall::HallCalibration {
+    fn angle(&self, module: usize, tel: &Telemetry) -> f64 {
+        self.angle_from_counts(f64::from(tel.raw[module]))
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SensingConfig {
     /// Heading and speed window before a gait period has been measured, s.

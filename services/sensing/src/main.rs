@@ -3,9 +3,10 @@
 use anyhow::{Context, Result};
 use clap::Parser;
 use serde::Deserialize;
+use srs_control::hall::HallCalibration;
 use srs_msgs::{MocapFrame, SnakeState, Telemetry};
 use srs_runtime::{CommonArgs, Flow, Shell, init_tracing};
-use srs_sensing::{Sensing, SensingConfig};
+use srs_sensing::{Calibration, RobotAngles, Sensing, SensingConfig};
 
 #[derive(Parser)]
 #[command(
@@ -17,20 +18,35 @@ struct Args {
     common: CommonArgs,
 }
 
+/// Where bending angles come from.
+#[derive(Debug, Default, Deserialize, Clone, Copy, PartialEq)]
+#[serde(rename_all = "lowercase")]
+enum Angles {
+    /// The robot's own on-board calibration (telemetry `angle`).
+    #[default]
+    Robot,
+    /// The raw Hall readings through `[hall]` (telemetry `raw`).
+    Hall,
+}
+
 /// `--config` file; every field optional.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ConfigFile {
+    #[serde(default)]
+    angles: Angles,
+    /// The sensor curve for `angles = "hall"` (default: the simulator's).
+    hall: Option<HallCalibration>,
     /// Heading/speed window before a gait period was measured, s.
     default_window: Option<f64>,
     /// Mocap older than this leaves the pose invalid, s.
     pose_timeout: Option<f64>,
 }
 
-fn load_config(args: &CommonArgs) -> Result<SensingConfig> {
+fn load_config(args: &CommonArgs) -> Result<(SensingConfig, Option<HallCalibration>)> {
     let mut cfg = SensingConfig::default();
     let Some(path) = &args.config else {
-        return Ok(cfg);
+        return Ok((cfg, None));
     };
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("reading sensing config {}", path.display()))?;
@@ -51,19 +67,33 @@ fn load_config(args: &CommonArgs) -> Result<SensingConfig> {
     }
     cfg.default_window = file.default_window.unwrap_or(cfg.default_window);
     cfg.pose_timeout = file.pose_timeout.unwrap_or(cfg.pose_timeout);
-    Ok(cfg)
+    let hall = match file.angles {
+        Angles::Robot => None,
+        Angles::Hall => {
+            let h = file.hall.unwrap_or_default();
+            h.validate()
+                .map_err(|e| anyhow::anyhow!("sensing config {}: hall.{e}", path.display()))?;
+            Some(h)
+        }
+    };
+    Ok((cfg, hall))
 }
 
 fn main() -> Result<()> {
     let args = Args::parse();
     init_tracing(args.common.log_format);
-    let cfg = load_config(&args.common)?;
-    let mut shell = Shell::new("sensing", "sensing", &args.common)?;
+    match load_config(&args.common)? {
+        (cfg, Some(hall)) => serve(&args.common, Sensing::with_calibration(cfg, hall)),
+        (cfg, None) => serve(&args.common, Sensing::with_calibration(cfg, RobotAngles)),
+    }
+}
+
+fn serve<C: Calibration>(common: &CommonArgs, mut sensing: Sensing<C>) -> Result<()> {
+    let mut shell = Shell::new("sensing", "sensing", common)?;
     let mut telemetry = shell.subscriber::<Telemetry>()?;
     let mut mocap = shell.subscriber::<MocapFrame>()?;
     let mut state = shell.publisher::<SnakeState>()?;
-    let mut sensing = Sensing::new(cfg);
-    let common = args.common.clone();
+    let common = common.clone();
     shell.run(|ctx| {
         // Mocap first, so the state published for a telemetry sample has the newest pose.
         while let Some(m) = mocap.recv()? {

@@ -421,7 +421,11 @@ impl SimParams {
             s.mocap_rate_hz > 0.0,
             "must be > 0",
         )?;
-        s.hall.validate()?;
+        s.hall.validate().map_err(|e| SimError::Param {
+            name: e.name,
+            value: e.value,
+            why: e.why,
+        })?;
         check(
             "safety.deadman_s",
             self.safety.deadman_s,

@@ -6,6 +6,7 @@
 #![forbid(unsafe_code)]
 
 pub mod gait;
+pub mod hall;
 pub mod ilc;
 pub mod pid;
 
