@@ -75,7 +75,7 @@ impl Default for AStarConfig {
             slack: 0.1,
             max_expansions: 200_000,
             turn_penalty: 0.05,
-            join_penalty: 1.0,
+            join_penalty: 40.0,
         }
     }
 }

@@ -5,6 +5,8 @@
 //! [`svg`] draws a plan or a study.
 //!
 //! Pure and deterministic: no IPC, no clocks except the optional wall-clock limit of a request.
+//! [`msgs`] converts the message contracts (plan request in, path out) for the `srs-planner`
+//! service binary, which alone does IPC.
 //!
 //! ```
 //! use srs_planner::{Planner, Problem, planner_by_name};
@@ -22,6 +24,7 @@
 pub mod astar;
 pub mod dubins;
 pub mod geometry;
+pub mod msgs;
 pub mod paper;
 mod plan;
 pub mod study;
@@ -32,7 +35,7 @@ pub use dubins::dubins_length;
 pub use geometry::{Footprint, Pose, World, step_pose, wrap_angle};
 pub use paper::{PaperConfig, PaperPlanner};
 pub use plan::{PLANNER_NAMES, Plan, PlanError, PlanSegment, Planner, Problem, planner_by_name};
-pub use srs_scenario::{MAX_OBSTACLES, MAX_PATH_NODES};
+pub use srs_msgs::{MAX_OBSTACLES, MAX_PATH_NODES};
 
 #[cfg(test)]
 mod tests;

@@ -40,6 +40,7 @@
 //! radius = 0.7856     # m, signed radius of curvature: > 0 turns left (CCW, alpha > 0), < 0 right
 //! ```
 //!
+//! At most [`MAX_CALIBRATION_ROWS`] rows; `radius = inf` (or `-inf`) marks a straight row.
 //! Each row stands for the turning angle `alpha = speed * step / radius` per step; the box sides
 //! at any primitive's alpha are interpolated linearly between rows sorted by alpha (held constant
 //! beyond the ends). Without an explicit `alpha_max` it is the paper's choice (§5.3): the smaller
@@ -62,10 +63,9 @@ use std::path::Path;
 use raw::RawScenario;
 use thiserror::Error;
 
-/// Most obstacles a world may hold (same capacity as the world message).
-pub const MAX_OBSTACLES: usize = 64;
-/// Most nodes a planned path may hold (same capacity as the path message).
-pub const MAX_PATH_NODES: usize = 256;
+/// Capacities of the message contracts (srs-msgs), re-exported so a scenario that loads also fits
+/// the world, plan-request and path messages.
+pub use srs_msgs::{MAX_CALIBRATION_ROWS, MAX_OBSTACLES, MAX_PATH_NODES};
 
 /// Why a scenario or fields file was refused.
 #[derive(Debug, Error)]
@@ -235,6 +235,45 @@ impl Robot {
     pub fn box_sides(&self, alpha: f64) -> (f64, f64) {
         self.box_model.sides(alpha, self.alpha_max)
     }
+
+    /// Validates and resolves robot parameters as given (a `[robot]` section, or the robot of a
+    /// plan request): the one conversion of a calibration table, so every source of a robot gets
+    /// the same box sides and bounds. Errors name `robot.*` fields.
+    pub fn from_params(p: &RobotParams) -> Result<Robot> {
+        validate_robot(p)
+    }
+
+    /// The parameters this robot resolves from: [`Robot::from_params`] of them gives it back.
+    /// Speed and alpha_max are the resolved values (explicit even with a calibration table).
+    pub fn params(&self) -> RobotParams {
+        let (box_width, box_max_shift) = match &self.box_model {
+            BoxModel::Linear { width, max_shift } => (Some(*width), Some(*max_shift)),
+            BoxModel::Table(_) => (None, None),
+        };
+        RobotParams {
+            speed: Some(self.speed),
+            step: self.step,
+            alpha_max: Some(self.alpha_max),
+            primitives: i64::try_from(self.primitives).unwrap_or(i64::MAX),
+            box_width,
+            box_max_shift,
+            calibration: self.calibration.clone(),
+        }
+    }
+}
+
+/// Robot parameters before validation, field for field as in `[robot]` (see the crate docs):
+/// `None` means absent (derived from the calibration table where it can be).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RobotParams {
+    pub speed: Option<f64>,
+    pub step: f64,
+    pub alpha_max: Option<f64>,
+    pub primitives: i64,
+    pub box_width: Option<f64>,
+    pub box_max_shift: Option<f64>,
+    /// Unchecked rows, in the order given (offsets must increase).
+    pub calibration: Vec<CalibrationRow>,
 }
 
 /// The fig7 grid-study obstacle slots.
@@ -481,7 +520,10 @@ fn validate(raw: RawScenario) -> Result<Scenario> {
         }
     }
 
-    let robot = raw.robot.map(validate_robot).transpose()?;
+    let robot = raw
+        .robot
+        .map(|r| Robot::from_params(&r.into_params()))
+        .transpose()?;
 
     let obstacles = match (raw.obstacle.is_empty(), raw.obstacles) {
         (false, Some(_)) => {
@@ -660,7 +702,7 @@ fn validate(raw: RawScenario) -> Result<Scenario> {
     })
 }
 
-fn validate_robot(r: raw::RawRobot) -> Result<Robot> {
+fn validate_robot(r: &RobotParams) -> Result<Robot> {
     let step = positive("robot.step", r.step)?;
     if r.primitives < 1 || r.primitives % 2 == 0 {
         return Err(invalid(
@@ -676,10 +718,23 @@ fn validate_robot(r: raw::RawRobot) -> Result<Robot> {
         ));
     }
 
+    if r.calibration.len() > MAX_CALIBRATION_ROWS {
+        return Err(invalid(
+            "robot.calibration",
+            format!(
+                "at most {MAX_CALIBRATION_ROWS} rows, got {}",
+                r.calibration.len()
+            ),
+        ));
+    }
     let mut calibration = Vec::with_capacity(r.calibration.len());
     for (i, c) in r.calibration.iter().enumerate() {
         let f = |n: &str| format!("robot.calibration[{i}].{n}");
-        let radius = finite(&f("radius"), c.radius)?;
+        // +-inf stands for a straight row (the message contract's convention); NaN never.
+        let radius = c.radius;
+        if radius.is_nan() {
+            return Err(invalid(f("radius"), "must not be NaN"));
+        }
         if radius == 0.0 {
             return Err(invalid(f("radius"), "must not be 0"));
         }

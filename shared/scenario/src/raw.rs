@@ -5,6 +5,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::{CalibrationRow, RobotParams};
+
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawScenario {
@@ -57,6 +59,30 @@ pub(crate) struct RawRobot {
     pub box_max_shift: Option<f64>,
     #[serde(default)]
     pub calibration: Vec<RawCalibration>,
+}
+
+impl RawRobot {
+    pub fn into_params(self) -> RobotParams {
+        RobotParams {
+            speed: self.speed,
+            step: self.step,
+            alpha_max: self.alpha_max,
+            primitives: self.primitives,
+            box_width: self.box_width,
+            box_max_shift: self.box_max_shift,
+            calibration: self
+                .calibration
+                .iter()
+                .map(|c| CalibrationRow {
+                    offset: c.offset,
+                    speed: c.speed,
+                    left: c.left,
+                    right: c.right,
+                    radius: c.radius,
+                })
+                .collect(),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize)]

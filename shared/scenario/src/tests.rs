@@ -413,3 +413,40 @@ fn toml_f(v: f64) -> String {
         format!("{v:?}")
     }
 }
+
+#[test]
+fn robot_params_round_trip() {
+    for text in [BASE.to_string(), calibrated()] {
+        let r = Scenario::from_toml_str(&text).unwrap().robot.unwrap();
+        assert_eq!(Robot::from_params(&r.params()).unwrap(), r);
+    }
+}
+
+#[test]
+fn calibration_accepts_an_infinite_radius_as_straight() {
+    let s =
+        Scenario::from_toml_str(&calibrated().replace("radius = 4.467", "radius = inf")).unwrap();
+    let r = s.robot.unwrap();
+    let (l, rr) = r.box_sides(0.0);
+    assert!((l - 0.1).abs() < 1e-12 && (rr - 0.1).abs() < 1e-12);
+    let e = err_of(&calibrated().replace("radius = 4.467", "radius = nan"));
+    assert!(e.starts_with("robot.calibration[1].radius"), "{e}");
+}
+
+#[test]
+fn calibration_capacity_is_checked() {
+    let mut p = Scenario::from_toml_str(&calibrated())
+        .unwrap()
+        .robot
+        .unwrap()
+        .params();
+    let row = p.calibration[0];
+    p.calibration = (0..=MAX_CALIBRATION_ROWS)
+        .map(|i| CalibrationRow {
+            offset: i as f64,
+            ..row
+        })
+        .collect();
+    let e = Robot::from_params(&p).unwrap_err().to_string();
+    assert!(e.starts_with("robot.calibration:"), "{e}");
+}
