@@ -103,7 +103,13 @@ pub struct Sensing<C: Calibration = RobotAngles> {
     last_wrap_t: Option<f64>,
     period_len: Option<f64>,
     body: VecDeque<BodySample>,
+    /// (time, windowed mean heading) over the last window, for the turn rate.
+    means: VecDeque<(f64, f64)>,
     last_mocap_t: Option<f64>,
+}
+
+fn oldest_t(body: &VecDeque<BodySample>, now: f64) -> f64 {
+    body.front().map_or(now, |b| b.t)
 }
 
 fn secs(ns: u64) -> f64 {
@@ -130,6 +136,7 @@ impl<C: Calibration> Sensing<C> {
             last_wrap_t: None,
             period_len: None,
             body: VecDeque::new(),
+            means: VecDeque::new(),
             last_mocap_t: None,
         }
     }
@@ -180,11 +187,23 @@ impl<C: Calibration> Sensing<C> {
         while self.body.len() > 2 && self.body.front().is_some_and(|b| t - b.t > window) {
             self.body.pop_front();
         }
-        // Circular mean of the axis over one undulation: the head's swing cancels out.
+        // Circular mean of the axis over one undulation: the head's swing cancels out. On a
+        // turn that mean lags by half a window; the change of the mean over the last window
+        // gives the turn rate that brings the estimate forward to now.
         let (s, c) = self
             .body
             .iter()
             .fold((0.0, 0.0), |a, b| (a.0 + b.axis[1], a.1 + b.axis[0]));
+        let mean = s.atan2(c);
+        self.means.push_back((t, mean));
+        while self.means.len() > 2 && self.means.get(1).is_some_and(|m| t - m.0 >= window) {
+            self.means.pop_front();
+        }
+        let rate = match self.means.front() {
+            Some(&(t0, m0)) if t - t0 >= 0.5 * window => wrap_angle(mean - m0) / (t - t0),
+            _ => 0.0,
+        };
+        let t_mean = t - 0.5 * (t - oldest_t(&self.body, t));
         let oldest = self
             .body
             .front()
@@ -200,7 +219,11 @@ impl<C: Calibration> Sensing<C> {
         } else {
             0.0
         };
-        self.state.pose = Pose::new(centroid[0], centroid[1], wrap_angle(s.atan2(c)));
+        self.state.pose = Pose::new(
+            centroid[0],
+            centroid[1],
+            wrap_angle(mean + rate * (t - t_mean)),
+        );
         self.last_mocap_t = Some(t);
         Ok(())
     }
@@ -374,6 +397,34 @@ mod tests {
         assert_eq!(st.pose_valid, 1);
         let stale = s.on_telemetry(&tel(3.0, 0.1, &[0.0])).unwrap();
         assert_eq!(stale.pose_valid, 0);
+    }
+
+    #[test]
+    fn heading_keeps_up_on_a_turn() {
+        let mut s = Sensing::new(SensingConfig::default());
+        // Turning left at 0.15 rad/s while the axis swings ±0.5 rad at 1 Hz.
+        let mut last_true = 0.0;
+        for k in 0..360 {
+            let t = k as f64 / 120.0;
+            let heading = 0.15 * t;
+            last_true = heading;
+            let a = heading + 0.5 * (2.0 * PI * t).sin();
+            let pts: Vec<[f64; 2]> = (0..8)
+                .map(|j| {
+                    let d = 0.25 - j as f64 * (0.5 / 7.0);
+                    [d * a.cos(), d * a.sin()]
+                })
+                .collect();
+            let mut m = MocapFrame::new(0, &pts).unwrap();
+            m.header.stamp_ns = (t * 1e9) as u64;
+            s.on_mocap(&m).unwrap();
+        }
+        let st = s.on_telemetry(&tel(3.0, 0.0, &[0.0])).unwrap();
+        assert!(
+            (st.pose.theta - last_true).abs() < 0.02,
+            "heading {} vs {last_true}",
+            st.pose.theta
+        );
     }
 
     #[test]

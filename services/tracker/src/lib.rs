@@ -19,6 +19,9 @@ use srs_msgs::{Path, PathNode, PathStatus, Pose, TrackStatus, wrap_angle};
 pub struct TrackerConfig {
     /// Distance at which a waypoint counts as reached, m.
     pub proximity: f64,
+    /// The same for the last waypoint, m: the goal pose is the point of the run, so the snake
+    /// goes on until it is this close or has passed it.
+    pub final_proximity: f64,
     /// Largest |φ| (the calibrated range).
     pub phi_limit: f64,
     /// Largest change of φ per second; `None` = no limit.
@@ -32,7 +35,8 @@ pub struct TrackerConfig {
 impl Default for TrackerConfig {
     fn default() -> Self {
         Self {
-            proximity: 0.1,
+            proximity: 0.06,
+            final_proximity: 0.03,
             phi_limit: 0.3,
             phi_rate_limit: None,
             advance_when_passed: true,
@@ -60,6 +64,9 @@ impl TrackerConfig {
         let bad = |field, value, why| Err(TrackerError::Config { field, value, why });
         if !(self.proximity.is_finite() && self.proximity > 0.0) {
             return bad("proximity", self.proximity, "must be > 0 m");
+        }
+        if !(self.final_proximity.is_finite() && self.final_proximity > 0.0) {
+            return bad("final_proximity", self.final_proximity, "must be > 0 m");
         }
         if !(self.phi_limit.is_finite() && self.phi_limit > 0.0 && self.phi_limit <= 1.0) {
             return bad("phi_limit", self.phi_limit, "must be in (0, 1]");
@@ -178,7 +185,12 @@ impl Tracker {
 
     fn reached(&self, i: usize, x: f64, y: f64) -> bool {
         let w = self.nodes[i].pose;
-        if ((x - w.x).powi(2) + (y - w.y).powi(2)).sqrt() <= self.cfg.proximity {
+        let proximity = if i + 1 == self.nodes.len() {
+            self.cfg.final_proximity
+        } else {
+            self.cfg.proximity
+        };
+        if ((x - w.x).powi(2) + (y - w.y).powi(2)).sqrt() <= proximity {
             return true;
         }
         if !self.cfg.advance_when_passed {
