@@ -26,6 +26,23 @@ pub struct LauncherOptions {
     pub bin_dirs: Vec<PathBuf>,
     /// Time a role has to exit after SIGTERM before it is killed.
     pub stop_timeout: Duration,
+    /// `{name}` in role arguments is replaced by the value (besides `{pipeline_dir}`).
+    pub vars: Vec<(String, String)>,
+    /// Extra environment of every role (e.g. a quieter RUST_LOG for an embedded pipeline).
+    pub env: Vec<(String, String)>,
+}
+
+/// Asks a running launcher to stop from another thread (a tool that embeds a pipeline).
+#[derive(Debug, Clone, Default)]
+pub struct StopHandle(std::sync::Arc<std::sync::atomic::AtomicBool>);
+
+impl StopHandle {
+    pub fn stop(&self) {
+        self.0.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+    fn requested(&self) -> bool {
+        self.0.load(std::sync::atomic::Ordering::Relaxed)
+    }
 }
 
 struct Running {
@@ -82,7 +99,12 @@ impl Launcher {
 
     /// Runs until SIGINT/SIGTERM, then stops everything and cleans up. Returns the number of
     /// restarts that happened.
-    pub fn run(mut self) -> Result<u32> {
+    pub fn run(self) -> Result<u32> {
+        self.run_until(&StopHandle::default())
+    }
+
+    /// Like [`Launcher::run`], also stopping when `stop` is triggered.
+    pub fn run_until(mut self, stop: &StopHandle) -> Result<u32> {
         // The supervisor listens with events whatever the roles use, so it never spins.
         let mut own = self.options.common.clone();
         own.wait = WaitMode::Event;
@@ -94,6 +116,9 @@ impl Launcher {
         // Index into `order` of the next role to start for the first time.
         let mut next_first = 0usize;
         let result = shell.run(|_ctx| {
+            if stop.requested() {
+                return Ok(Flow::Stop);
+            }
             while let Some(hb) = heartbeats.recv()? {
                 self.on_heartbeat(&hb);
             }
@@ -157,12 +182,14 @@ impl Launcher {
         };
         let base = self.pipeline.base_dir.display().to_string();
         cmd.args(common.to_args())
-            .args(
-                role.spec
-                    .args
-                    .iter()
-                    .map(|a| a.replace("{pipeline_dir}", &base)),
-            )
+            .args(role.spec.args.iter().map(|a| {
+                let mut a = a.replace("{pipeline_dir}", &base);
+                for (k, v) in &self.options.vars {
+                    a = a.replace(&format!("{{{k}}}"), v);
+                }
+                a
+            }))
+            .envs(self.options.env.iter().map(|(k, v)| (k, v)))
             .env("SRS_ROLE", &role.spec.name)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())

@@ -4,5 +4,5 @@
 pub mod launcher;
 pub mod pipeline;
 
-pub use launcher::{Launcher, LauncherOptions};
+pub use launcher::{Launcher, LauncherOptions, StopHandle};
 pub use pipeline::{Pipeline, PipelineError, RestartPolicy, RoleSpec};

@@ -262,7 +262,8 @@ impl Controller {
         self.origin_ns = s.header.origin_ns;
         match &mut self.law {
             Law::Ilc(ilc) => {
-                if s.amplitudes_valid != 0 && s.period > self.last_period {
+                // A stopped gait has no amplitudes to learn from.
+                if self.enabled && s.amplitudes_valid != 0 && s.period > self.last_period {
                     self.last_period = s.period;
                     let to32 = |a: &[f64]| {
                         let mut o = [0f32; MAX_MODULES];
