@@ -3,5 +3,7 @@
 //! pipeline runs ([`harness`]: sim + sensing + controller in one process, on the sim clock), so
 //! a study is deterministic for its seed and as fast as the CPU allows.
 
+pub mod calibration;
 pub mod harness;
 pub mod ilc_study;
+pub mod sweep;
