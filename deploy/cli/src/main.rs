@@ -1,6 +1,12 @@
 //! `srs`: the base-station command line.
 
+mod calib_use;
+mod calibrate_cmd;
+mod fig7_cmd;
 mod live;
+mod navigate_cmd;
+mod pid_study_cmd;
+mod plan_cmd;
 mod plot;
 mod sim_cmd;
 mod study_cmd;
@@ -71,6 +77,12 @@ enum Cmd {
     },
     /// Run the simulator open loop and write the centroid path and bending angles (CSV, SVG).
     Sim(sim_cmd::SimArgs),
+    /// Navigate a scenario in the simulator as real processes: plan, track, measure, draw.
+    Navigate(navigate_cmd::NavArgs),
+    /// Measure the steering calibration (paper Table 3) on the simulator and write it for the planner.
+    Calibrate(calibrate_cmd::CalArgs),
+    /// Plan a path for a scenario and draw it (arena, obstacles, path, every bounding box).
+    Plan(plan_cmd::CmdArgs),
     /// Reproduce a figure of the paper on the simulator (prints a table, writes CSV + SVG).
     #[command(subcommand)]
     Study(study_cmd::Study),
@@ -116,6 +128,8 @@ fn main() -> Result<()> {
                     common,
                     bin_dirs: vec![exe_dir],
                     stop_timeout: Duration::from_secs_f64(stop_timeout.max(0.0)),
+                    vars: Vec::new(),
+                    env: Vec::new(),
                 },
             )?;
             let restarts = launcher.run()?;
@@ -139,5 +153,8 @@ fn main() -> Result<()> {
         Cmd::Nodes { live } => live::nodes(&live),
         Cmd::Sim(a) => sim_cmd::run(&a),
         Cmd::Study(s) => study_cmd::run(&s),
+        Cmd::Plan(a) => plan_cmd::run(&a),
+        Cmd::Navigate(a) => navigate_cmd::run(&a),
+        Cmd::Calibrate(a) => calibrate_cmd::run(&a),
     }
 }

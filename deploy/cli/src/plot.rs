@@ -16,6 +16,8 @@ pub struct Series {
     pub name: String,
     pub points: Vec<(f64, f64)>,
     pub style: Style,
+    /// RGB; `None` takes the next palette colour.
+    pub color: Option<(u8, u8, u8)>,
 }
 
 impl Series {
@@ -24,7 +26,13 @@ impl Series {
             name: name.into(),
             points,
             style: Style::Line,
+            color: None,
         }
+    }
+    /// The same colour for every series of one kind (boxes, outlines).
+    pub fn with_color(mut self, rgb: (u8, u8, u8)) -> Self {
+        self.color = Some(rgb);
+        self
     }
     pub fn dashed(name: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
         Self {
@@ -159,7 +167,9 @@ where
             .map_err(|e| err(&e))?;
     }
     for (k, s) in panel.series.iter().enumerate() {
-        let color = PALETTE[k % PALETTE.len()];
+        let color = s
+            .color
+            .map_or(PALETTE[k % PALETTE.len()], |(r, g, b)| RGBColor(r, g, b));
         let pts: Vec<(f64, f64)> = s
             .points
             .iter()

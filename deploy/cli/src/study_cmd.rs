@@ -13,6 +13,10 @@ use std::path::PathBuf;
 pub enum Study {
     /// Paper Fig. 4: straight gait open loop vs ILC (amplitudes, observation window, paths).
     IlcStraight(IlcArgs),
+    /// Paper Fig. A1: speed vs gait frequency, ILC vs PID, repeats, bending-angle MSE.
+    IlcVsPid(crate::pid_study_cmd::CmdArgs),
+    /// Paper Fig. 7-8: planner success rate and time vs number of obstacles.
+    Fig7(crate::fig7_cmd::CmdArgs),
 }
 
 #[derive(Debug, Clone, Args)]
@@ -35,6 +39,8 @@ pub struct IlcArgs {
 pub fn run(s: &Study) -> Result<()> {
     match s {
         Study::IlcStraight(a) => ilc_straight(a),
+        Study::IlcVsPid(a) => crate::pid_study_cmd::run(a),
+        Study::Fig7(a) => crate::fig7_cmd::run(a),
     }
 }
 

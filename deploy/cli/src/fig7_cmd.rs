@@ -1,0 +1,216 @@
+//! `srs study fig7`: the planner study of paper Fig. 7-8. Per obstacle count, 100 seeded random
+//! fields of the scenario's grid (or the fields of a JSON file); success rate, median and p95 plan
+//! time, median path length over the obstacle-free Dubins bound. Writes CSV + SVG (Fig. 8 style).
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use srs_planner::study::{self, Report, Row};
+use srs_planner::{Planner, planner_by_name};
+use srs_scenario::{Obstacles, Scenario, fields_from_json};
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Which {
+    Astar,
+    Paper,
+    Both,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct CmdArgs {
+    #[arg(long, value_enum, default_value_t = Which::Both)]
+    pub planner: Which,
+    /// Obstacle fields as JSON: {"instances":[{"count":k,"centers":[[x,y],...]},...]} (default:
+    /// the scenario's seeded fields, counts x trials_per_count).
+    #[arg(long)]
+    pub fields: Option<PathBuf>,
+    /// Study scenario: arena, start, goal, robot, [obstacles] grid (diameter) and [study].
+    #[arg(long, default_value = "deploy/scenarios/fig7.toml")]
+    pub scenario: PathBuf,
+    /// Output directory for the CSV files and the SVG.
+    #[arg(long, default_value = "out/fig7")]
+    pub out: PathBuf,
+}
+
+pub fn run(a: &CmdArgs) -> Result<()> {
+    let scenario = Scenario::load(&a.scenario)
+        .with_context(|| format!("loading scenario {}", a.scenario.display()))?;
+    let (base, mut fields, diameter) = study::from_scenario(&scenario)
+        .with_context(|| format!("scenario {} is not a study", a.scenario.display()))?;
+    if let Some(path) = &a.fields {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading fields file {}", path.display()))?;
+        fields =
+            fields_from_json(&text).with_context(|| format!("fields file {}", path.display()))?;
+        if fields.is_empty() {
+            bail!("fields file {}: instances is empty", path.display());
+        }
+    }
+    let names: &[&str] = match a.planner {
+        Which::Astar => &["astar"],
+        Which::Paper => &["paper"],
+        Which::Both => &["astar", "paper"],
+    };
+    let grid = match &scenario.obstacles {
+        Some(Obstacles::Grid(g)) => g.slots().len(),
+        _ => 0,
+    };
+    println!(
+        "fig7 study: scenario {}, {} fields ({}), obstacle diameter {diameter} m, grid of {grid} slots, time limit {}",
+        scenario.name,
+        fields.len(),
+        a.fields
+            .as_ref()
+            .map_or("seeded".to_string(), |p| format!("from {}", p.display())),
+        base.time_limit
+            .map_or("none".to_string(), |t| format!("{} s", t.as_secs_f64()))
+    );
+
+    let total = (fields.len() * names.len()) as u64;
+    let bar = indicatif::ProgressBar::new(total);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg:>6} [{bar:40}] {pos}/{len} plans ({eta})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut reports = Vec::new();
+    let mut wall = Vec::new();
+    for name in names {
+        let planner: Box<dyn Planner> = planner_by_name(name).context("planner not built in")?;
+        bar.set_message(*name);
+        let t0 = Instant::now();
+        let report = study::run(&base, &fields, diameter, planner.as_ref(), |_, _| {
+            bar.inc(1)
+        })
+        .with_context(|| format!("running the study with {name}"))?;
+        wall.push(t0.elapsed().as_secs_f64());
+        reports.push(report);
+    }
+    bar.finish_and_clear();
+
+    for (r, w) in reports.iter().zip(&wall) {
+        println!("\n{}", r.table());
+        println!(
+            "{}: {} plans in {w:.2} s; failures: {}",
+            r.planner,
+            r.trials.len(),
+            failures(r)
+        );
+    }
+    if reports.len() > 1 {
+        println!("\n{}", side_by_side(&reports));
+    }
+
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let mut written = Vec::new();
+    for r in &reports {
+        let p = a.out.join(format!("fig7-{}-trials.csv", r.planner));
+        std::fs::write(&p, r.csv()).with_context(|| format!("writing {}", p.display()))?;
+        written.push(p);
+    }
+    let p = a.out.join("fig7-summary.csv");
+    std::fs::write(&p, summary_csv(&reports))
+        .with_context(|| format!("writing {}", p.display()))?;
+    written.push(p);
+    let p = a.out.join("fig7.svg");
+    let svg = srs_planner::svg::study_svg(&reports)?;
+    std::fs::write(&p, svg).with_context(|| format!("writing {}", p.display()))?;
+    written.push(p);
+    for p in written {
+        println!("wrote {}", p.display());
+    }
+    Ok(())
+}
+
+/// "none" or e.g. "timeout 3, no_path 1".
+fn failures(r: &Report) -> String {
+    let mut counts: Vec<(&str, usize)> = Vec::new();
+    for f in r.trials.iter().filter_map(|t| t.failure) {
+        match counts.iter_mut().find(|(n, _)| *n == f) {
+            Some((_, c)) => *c += 1,
+            None => counts.push((f, 1)),
+        }
+    }
+    if counts.is_empty() {
+        return "none".into();
+    }
+    counts
+        .iter()
+        .map(|(n, c)| format!("{n} {c}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn cells(r: Option<&Row>) -> String {
+    match r {
+        Some(r) => format!(
+            "{:>6.1}% {:>8.3} {:>8.3} {:>6}",
+            100.0 * r.success_rate,
+            r.median_ms,
+            r.p95_ms,
+            r.median_length_ratio
+                .map_or("-".to_string(), |v| format!("{v:.3}"))
+        ),
+        None => format!("{:>7} {:>8} {:>8} {:>6}", "-", "-", "-", "-"),
+    }
+}
+
+/// One line per count with every planner's success, median/p95 ms and length ratio.
+fn side_by_side(reports: &[Report]) -> String {
+    let mut s = format!("{:>5}", "k");
+    for r in reports {
+        let _ = write!(
+            s,
+            " | {:<32}",
+            format!("{} success med/p95 ms len/D", r.planner)
+        );
+    }
+    s.push('\n');
+    let mut counts: Vec<usize> = reports
+        .iter()
+        .flat_map(|r| r.rows.iter().map(|x| x.count))
+        .collect();
+    counts.sort_unstable();
+    counts.dedup();
+    for k in counts {
+        let _ = write!(s, "{k:>5}");
+        for r in reports {
+            let _ = write!(s, " | {}", cells(r.rows.iter().find(|x| x.count == k)));
+        }
+        s.push('\n');
+    }
+    let _ = write!(s, "{:>5}", "all");
+    for r in reports {
+        let _ = write!(s, " | {}", cells(Some(&r.overall())));
+    }
+    s
+}
+
+fn summary_csv(reports: &[Report]) -> String {
+    let mut s = String::from(
+        "planner,count,trials,successes,success_rate,median_ms,p95_ms,median_length_ratio\n",
+    );
+    for r in reports {
+        let labelled = r
+            .rows
+            .iter()
+            .map(|row| (row.count.to_string(), row.clone()))
+            .chain(std::iter::once(("all".to_string(), r.overall())));
+        for (label, row) in labelled {
+            let _ = writeln!(
+                s,
+                "{},{label},{},{},{:.4},{:.4},{:.4},{}",
+                r.planner,
+                row.trials,
+                row.successes,
+                row.success_rate,
+                row.median_ms,
+                row.p95_ms,
+                row.median_length_ratio
+                    .map_or(String::new(), |v| format!("{v:.4}"))
+            );
+        }
+    }
+    s
+}

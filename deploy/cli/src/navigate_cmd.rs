@@ -1,0 +1,674 @@
+//! `srs navigate SCENARIO`: the closed loop of paper §5.3 in the simulator, as real processes.
+//!
+//! Starts the navigation pipeline (sim, sensing, planner, tracker, ILC) through the launcher in
+//! a private prefix, asks the planner for a path, lets the tracker follow it, watches everything
+//! until the tracker is done (or fails, or time runs out), stops the pipeline, and writes the
+//! planned path with its boxes, the body outline over time, the bending angles and a summary.
+
+use crate::plot::{Panel, Series, write_svg};
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use srs_msgs::{
+    GaitCommand, Heartbeat, MocapFrame, Path, PathStatus, PlanRequest, RoleState, SnakeState,
+    Steering, TrackStatus, wrap_angle,
+};
+use srs_planner::geometry::Footprint;
+use srs_runtime::{ClockMode, CommonArgs, Flow, Shell, WaitMode};
+use srs_scenario::Scenario;
+use srs_supervisor::{Launcher, LauncherOptions, Pipeline, StopHandle};
+use std::fmt::Write as _;
+use std::path::{Path as FsPath, PathBuf};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Clone, Args)]
+pub struct NavArgs {
+    /// Scenario with arena, start, goal, robot and obstacles (e.g. deploy/scenarios/fig10a.toml).
+    pub scenario: PathBuf,
+    /// Output directory (default out/navigate-<scenario name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Sim seconds per wall second (1 = real time).
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Limit the change of the steering offset, per second (the paper's overshoot remedy).
+    #[arg(long)]
+    pub phi_rate_limit: Option<f64>,
+    /// Pipeline file (default deploy/pipelines/navigate.toml of this checkout).
+    #[arg(long)]
+    pub pipeline: Option<PathBuf>,
+    /// Give up after this many sim seconds (default: 3 × the planned time + 30 s).
+    #[arg(long)]
+    pub timeout: Option<f64>,
+    /// Box sides from a table written by `srs calibrate` (×1.5, the paper's safety factor).
+    #[arg(long)]
+    pub calibration: Option<PathBuf>,
+}
+
+/// What one navigation run measured.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub reached: bool,
+    pub tracker_status: String,
+    pub final_position_error_m: f64,
+    pub final_heading_error_rad: f64,
+    pub time_to_goal_s: f64,
+    pub planned_time_s: f64,
+    pub path_length_m: f64,
+    pub max_cross_track_m: f64,
+    pub body_inside_boxes: f64,
+    pub collision_samples: usize,
+    pub mocap_samples: usize,
+    pub phi_rate_limit: Option<f64>,
+}
+
+#[derive(Default)]
+struct Record {
+    states: Vec<SnakeState>,
+    steering: Vec<Steering>,
+    mocap: Vec<MocapFrame>,
+    commands: Vec<GaitCommand>,
+    path: Option<Path>,
+    tracking_from: Option<f64>,
+    done_at: Option<f64>,
+    status: Option<TrackStatus>,
+}
+
+fn secs(ns: u64) -> f64 {
+    ns as f64 * 1e-9
+}
+
+fn repo_file(rel: &str) -> PathBuf {
+    let p = PathBuf::from(rel);
+    if p.is_file() {
+        return p;
+    }
+    std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent()?.parent()?.parent().map(|r| r.join(rel)))
+        .filter(|p| p.is_file())
+        .unwrap_or(p)
+}
+
+/// The bounding box of segment i of a published path (Eq. 6 primitives; the joining segment is
+/// a straight box along its chord).
+pub fn footprints(path: &Path) -> Vec<Footprint> {
+    let nodes = path.nodes();
+    nodes
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let chord = ((b.pose.x - a.pose.x).powi(2) + (b.pose.y - a.pose.y).powi(2)).sqrt();
+            let p = srs_planner::Pose::new(a.pose.x, a.pose.y, a.pose.theta);
+            if a.alpha.abs() < 1e-12 {
+                let dir = (b.pose.y - a.pose.y).atan2(b.pose.x - a.pose.x);
+                let p = srs_planner::Pose::new(
+                    a.pose.x,
+                    a.pose.y,
+                    if chord > 0.0 { dir } else { a.pose.theta },
+                );
+                Footprint::new(p, 0.0, chord, a.w_left, a.w_right)
+            } else {
+                // Arc length from the chord: L = chord · α / (2 sin(α/2)).
+                let len = chord * a.alpha / (2.0 * (a.alpha / 2.0).sin());
+                Footprint::new(p, a.alpha, len.abs(), a.w_left, a.w_right)
+            }
+        })
+        .collect()
+}
+
+/// Points along the body from a mocap frame: markers and the midpoints between them.
+fn body_points(m: &MocapFrame) -> Vec<[f64; 2]> {
+    let mk = m.markers();
+    let mut pts = Vec::with_capacity(mk.len() * 2);
+    for (i, p) in mk.iter().enumerate() {
+        pts.push(*p);
+        if let Some(q) = mk.get(i + 1) {
+            pts.push([(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0]);
+        }
+    }
+    pts
+}
+
+pub fn run(a: &NavArgs) -> Result<()> {
+    let sc = Scenario::load(&a.scenario)
+        .with_context(|| format!("loading scenario {}", a.scenario.display()))?;
+    let setup = sc
+        .planning()
+        .with_context(|| format!("scenario {} cannot be navigated", a.scenario.display()))?;
+    let (arena, goal) = (*setup.arena, *setup.goal);
+    if !(a.speed.is_finite() && a.speed > 0.0 && a.speed <= 50.0) {
+        bail!("--speed {}: must be in (0, 50]", a.speed);
+    }
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("out/navigate-{}", sc.name)));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let scenario_abs = std::fs::canonicalize(&a.scenario)?;
+    let tracker_cfg = out.join("tracker.toml");
+    let mut tcfg = String::new();
+    if let Some(r) = a.phi_rate_limit {
+        let _ = writeln!(tcfg, "phi_rate_limit = {r}");
+    }
+    std::fs::write(&tracker_cfg, tcfg)?;
+    let pipeline_path = a
+        .pipeline
+        .clone()
+        .unwrap_or_else(|| repo_file("deploy/pipelines/navigate.toml"));
+    let pipeline = Pipeline::load(&pipeline_path)?;
+    let prefix = format!("nav_{}_", std::process::id());
+    let common = CommonArgs {
+        prefix: prefix.clone(),
+        wait: WaitMode::Event,
+        clock: if a.speed == 1.0 {
+            ClockMode::Monotonic
+        } else {
+            ClockMode::Source
+        },
+        ..CommonArgs::default()
+    };
+    let exe_dir = std::env::current_exe()?
+        .parent()
+        .map(PathBuf::from)
+        .unwrap_or_default();
+    let launcher = Launcher::new(
+        pipeline,
+        LauncherOptions {
+            common: common.clone(),
+            bin_dirs: vec![exe_dir],
+            stop_timeout: Duration::from_secs(3),
+            vars: vec![
+                ("scenario".into(), scenario_abs.display().to_string()),
+                ("speed".into(), a.speed.to_string()),
+                (
+                    "tracker_config".into(),
+                    std::fs::canonicalize(&tracker_cfg)?.display().to_string(),
+                ),
+            ],
+            // Roles log warnings only, unless the user asked for more.
+            env: vec![(
+                "RUST_LOG".into(),
+                std::env::var("RUST_LOG").unwrap_or_else(|_| "warn".into()),
+            )],
+        },
+    )?;
+    println!(
+        "srs navigate: {} (prefix {prefix}, sim speed {}×), output in {}",
+        sc.name,
+        a.speed,
+        out.display()
+    );
+    let stop = StopHandle::default();
+    let launcher_stop = stop.clone();
+    let pipeline_thread = std::thread::spawn(move || launcher.run_until(&launcher_stop));
+    let request = srs_planner::msgs::request_from_scenario(&sc, 1)?;
+    let rec = watch(&common, request, a.timeout);
+    stop.stop();
+    let restarts = pipeline_thread
+        .join()
+        .map_err(|_| anyhow::anyhow!("the launcher thread panicked"))??;
+    let rec = rec?;
+    if restarts > 0 {
+        println!("note: {restarts} role restart(s) during the run");
+    }
+    let Some(path) = rec.path else {
+        bail!("no path came back from the planner");
+    };
+    if path.status() != PathStatus::Ok {
+        bail!("the planner could not plan {}: {}", sc.name, path.reason);
+    }
+    let boxes = footprints(&path);
+    let nodes = path.nodes();
+    // The boxes sweep the centroid, so at the start the tail and at the goal the head stick out
+    // along the path by up to half a body; the in-box share counts those parts as inside.
+    let b = srs_sim::SimParams::default().body;
+    let half_body = 0.5
+        * (b.modules as f64 * b.module_arc_m
+            + (b.modules as f64 - 1.0) * b.connector_m
+            + 2.0 * b.end_cap_m);
+    let mut extended = boxes.clone();
+    if let (Some(first), Some(last)) = (nodes.first(), nodes.get(nodes.len().saturating_sub(2)..)) {
+        let p = first.pose;
+        let back = srs_planner::Pose::new(p.x, p.y, p.theta + std::f64::consts::PI);
+        extended.push(Footprint::new(
+            back,
+            0.0,
+            half_body,
+            first.w_right,
+            first.w_left,
+        ));
+        if let [before, end] = last {
+            let e = end.pose;
+            extended.push(Footprint::new(
+                srs_planner::Pose::new(e.x, e.y, e.theta),
+                0.0,
+                half_body,
+                before.w_left,
+                before.w_right,
+            ));
+        }
+    }
+    let planned_time = nodes.last().map_or(0.0, |n| n.t);
+    let t0 = rec.tracking_from.unwrap_or(0.0);
+    let tracked_mocap: Vec<&MocapFrame> = rec
+        .mocap
+        .iter()
+        .filter(|m| {
+            secs(m.header.stamp_ns) >= t0
+                && rec.done_at.is_none_or(|d| secs(m.header.stamp_ns) <= d)
+        })
+        .collect();
+    let obstacles: Vec<[f64; 3]> = sc
+        .obstacle_list()
+        .iter()
+        .map(|o| [o.center[0], o.center[1], o.radius()])
+        .collect();
+    let mut inside = 0usize;
+    let mut collisions = 0usize;
+    for m in &tracked_mocap {
+        let pts = body_points(m);
+        if pts.iter().all(|p| extended.iter().any(|b| b.contains(*p))) {
+            inside += 1;
+        }
+        let hit = pts.iter().any(|p| {
+            p[0] <= arena.min[0]
+                || p[1] <= arena.min[1]
+                || p[0] >= arena.max[0]
+                || p[1] >= arena.max[1]
+                || obstacles
+                    .iter()
+                    .any(|o| ((p[0] - o[0]).powi(2) + (p[1] - o[1]).powi(2)).sqrt() <= o[2])
+        });
+        if hit {
+            collisions += 1;
+        }
+    }
+    let last = rec.states.iter().rev().find(|s| s.pose_valid != 0).copied();
+    let (pos_err, head_err) = last.map_or((f64::NAN, f64::NAN), |s| {
+        (
+            ((s.pose.x - goal.pose.x).powi(2) + (s.pose.y - goal.pose.y).powi(2)).sqrt(),
+            wrap_angle(s.pose.theta - goal.pose.theta),
+        )
+    });
+    let status = rec.status.unwrap_or(TrackStatus::Idle);
+    let summary = Summary {
+        scenario: sc.name.clone(),
+        reached: status == TrackStatus::Done
+            && pos_err <= goal.position_tolerance
+            && head_err.abs() <= goal.heading_tolerance,
+        tracker_status: format!("{status:?}").to_lowercase(),
+        final_position_error_m: pos_err,
+        final_heading_error_rad: head_err,
+        time_to_goal_s: rec.done_at.map_or(f64::NAN, |d| d - t0),
+        planned_time_s: planned_time,
+        path_length_m: path.length,
+        max_cross_track_m: rec
+            .steering
+            .iter()
+            .filter(|s| s.status == TrackStatus::Tracking as u8)
+            .map(|s| s.cross_track)
+            .fold(0.0, f64::max),
+        body_inside_boxes: if tracked_mocap.is_empty() {
+            0.0
+        } else {
+            inside as f64 / tracked_mocap.len() as f64
+        },
+        collision_samples: collisions,
+        mocap_samples: tracked_mocap.len(),
+        phi_rate_limit: a.phi_rate_limit,
+    };
+    write_outputs(
+        &out,
+        &sc,
+        &path,
+        &boxes,
+        &rec.states,
+        &rec.steering,
+        &tracked_mocap,
+        &rec.commands,
+        &summary,
+    )?;
+    print_summary(&summary, &goal);
+    println!("picture: {}", out.join("navigate.svg").display());
+    Ok(())
+}
+
+fn print_summary(s: &Summary, goal: &srs_scenario::Goal) {
+    println!();
+    println!(
+        "{:<34} {}",
+        "reached the goal",
+        if s.reached { "yes" } else { "NO" }
+    );
+    println!("{:<34} {}", "tracker", s.tracker_status);
+    println!(
+        "{:<34} {:.3} m (tolerance {:.3})",
+        "final position error", s.final_position_error_m, goal.position_tolerance
+    );
+    println!(
+        "{:<34} {:+.3} rad (tolerance {:.3})",
+        "final heading error", s.final_heading_error_rad, goal.heading_tolerance
+    );
+    println!(
+        "{:<34} {:.1} s (planned {:.1} s)",
+        "time to goal", s.time_to_goal_s, s.planned_time_s
+    );
+    println!("{:<34} {:.2} m", "planned path length", s.path_length_m);
+    println!(
+        "{:<34} {:.3} m",
+        "max cross-track error", s.max_cross_track_m
+    );
+    println!(
+        "{:<34} {:.1} % of {} mocap samples",
+        "whole body inside the boxes",
+        s.body_inside_boxes * 100.0,
+        s.mocap_samples
+    );
+    println!("{:<34} {}", "samples with a collision", s.collision_samples);
+}
+
+/// The navigation node: waits for the roles, requests the plan, records until the end.
+fn watch(common: &CommonArgs, request: PlanRequest, timeout: Option<f64>) -> Result<Record> {
+    let mut own = common.clone();
+    own.clock = ClockMode::Monotonic;
+    let mut shell = Shell::new("navigate", "cli", &own)?;
+    let mut heartbeats = shell.subscriber::<Heartbeat>()?;
+    let mut states = shell.subscriber::<SnakeState>()?;
+    let mut paths = shell.subscriber::<Path>()?;
+    let mut steering = shell.subscriber::<Steering>()?;
+    let mut mocap = shell.subscriber::<MocapFrame>()?;
+    let mut commands = shell.subscriber::<GaitCommand>()?;
+    let mut requests = shell.publisher::<PlanRequest>()?;
+    let needed = ["link", "sensing", "planner", "tracker", "controller"];
+    let mut ready = std::collections::BTreeSet::new();
+    let mut rec = Record::default();
+    let started = Instant::now();
+    let mut requested = false;
+    let mut bar: Option<indicatif::ProgressBar> = None;
+    let mut deadline: Option<f64> = None;
+    let mut failure: Option<String> = None;
+    shell.run(|_ctx| {
+        while let Some(h) = heartbeats.recv()? {
+            if h.state() == Some(RoleState::Ready) {
+                ready.insert(h.role.as_str().to_owned());
+            }
+        }
+        while let Some(s) = states.recv()? {
+            rec.states.push(s);
+        }
+        while let Some(m) = mocap.recv()? {
+            rec.mocap.push(m);
+        }
+        while let Some(c) = commands.recv()? {
+            rec.commands.push(c);
+        }
+        let now_sim = rec.states.last().map(|s| secs(s.header.stamp_ns));
+        if !requested {
+            if started.elapsed() > Duration::from_secs(60) {
+                failure = Some(format!(
+                    "roles not ready after 60 s: have {ready:?}, need {needed:?}"
+                ));
+                return Ok(Flow::Stop);
+            }
+            let pose_ok = rec.states.last().is_some_and(|s| s.pose_valid != 0);
+            if needed.iter().all(|r| ready.contains(*r)) && pose_ok {
+                eprintln!(
+                    "all roles ready; planning with {}",
+                    srs_msgs::PlannerKind::from_u8(request.planner).map_or("?", |p| p.as_str())
+                );
+                requests.send(request)?;
+                requested = true;
+            }
+            return Ok(Flow::Continue);
+        }
+        while let Some(p) = paths.recv()? {
+            if p.request_id == request.request_id && rec.path.is_none() {
+                if p.status() != PathStatus::Ok {
+                    rec.path = Some(p);
+                    return Ok(Flow::Stop);
+                }
+                let planned = p.nodes().last().map_or(0.0, |n| n.t);
+                eprintln!(
+                    "path: {} nodes, {:.2} m, {:.1} s planned, planned in {:.2} ms",
+                    p.n_nodes,
+                    p.length,
+                    planned,
+                    p.plan_time * 1e3
+                );
+                let b = indicatif::ProgressBar::new(u64::from(p.n_nodes.saturating_sub(1)));
+                b.set_style(
+                    indicatif::ProgressStyle::with_template(
+                        "{msg} [{bar:40}] waypoint {pos}/{len} {elapsed}",
+                    )
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+                );
+                bar = Some(b);
+                rec.path = Some(p);
+                deadline = Some(now_sim.unwrap_or(0.0) + timeout.unwrap_or(3.0 * planned + 30.0));
+            }
+        }
+        while let Some(s) = steering.recv()? {
+            let status = TrackStatus::from_u8(s.status);
+            if rec.path.is_some() && s.request_id == request.request_id {
+                if status == TrackStatus::Tracking && rec.tracking_from.is_none() {
+                    rec.tracking_from = Some(secs(s.header.stamp_ns));
+                }
+                if let Some(b) = &bar {
+                    b.set_position(u64::from(s.waypoint));
+                    b.set_message(format!("phi {:+.2} xtrack {:.3} m", s.phi, s.cross_track));
+                }
+                if matches!(status, TrackStatus::Done | TrackStatus::Failed)
+                    && rec.tracking_from.is_some()
+                {
+                    rec.status = Some(status);
+                    rec.done_at = Some(secs(s.header.stamp_ns));
+                    rec.steering.push(s);
+                    if let Some(b) = &bar {
+                        b.finish_and_clear();
+                    }
+                    return Ok(Flow::Stop);
+                }
+                rec.status = Some(status);
+            }
+            rec.steering.push(s);
+        }
+        if let (Some(d), Some(t)) = (deadline, now_sim)
+            && t > d
+        {
+            failure = Some(format!(
+                "timed out at sim time {t:.1} s before the tracker finished"
+            ));
+            return Ok(Flow::Stop);
+        }
+        Ok(Flow::Continue)
+    })?;
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    if let Some(f) = failure {
+        eprintln!("{f}");
+    }
+    Ok(rec)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_outputs(
+    out: &FsPath,
+    sc: &Scenario,
+    path: &Path,
+    boxes: &[Footprint],
+    states: &[SnakeState],
+    steering: &[Steering],
+    mocap: &[&MocapFrame],
+    commands: &[GaitCommand],
+    summary: &Summary,
+) -> Result<()> {
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(summary)?,
+    )?;
+    std::fs::write(
+        out.join("path.json"),
+        serde_json::to_string_pretty(&srs_msgs::Message::to_json(path))?,
+    )?;
+    let mut trace = String::from("t_s,x_m,y_m,theta_rad,speed_mps,angle0,angle1,angle2,angle3\n");
+    for s in states {
+        let _ = writeln!(
+            trace,
+            "{:.4},{:.5},{:.5},{:.5},{:.4},{:.4},{:.4},{:.4},{:.4}",
+            secs(s.header.stamp_ns),
+            s.pose.x,
+            s.pose.y,
+            s.pose.theta,
+            s.speed,
+            s.angle[0],
+            s.angle[1],
+            s.angle[2],
+            s.angle[3]
+        );
+    }
+    std::fs::write(out.join("state.csv"), trace)?;
+    let mut st = String::from("t_s,phi,waypoint,cross_track_m,status\n");
+    for s in steering {
+        let _ = writeln!(
+            st,
+            "{:.4},{:.4},{},{:.4},{}",
+            secs(s.header.stamp_ns),
+            s.phi,
+            s.waypoint,
+            s.cross_track,
+            s.status
+        );
+    }
+    std::fs::write(out.join("steering.csv"), st)?;
+    let mut body = String::from("t_s,markers_xy\n");
+    for m in mocap {
+        let pts: Vec<String> = m
+            .markers()
+            .iter()
+            .map(|p| format!("{:.4} {:.4}", p[0], p[1]))
+            .collect();
+        let _ = writeln!(body, "{:.4},{}", secs(m.header.stamp_ns), pts.join(" "));
+    }
+    std::fs::write(out.join("body.csv"), body)?;
+    let mut cmd = String::from(
+        "t_s,phi,iteration,enable,duty_pos0,duty_neg0,duty_pos1,duty_neg1,duty_pos2,duty_neg2,duty_pos3,duty_neg3\n",
+    );
+    for c in commands {
+        let _ = write!(
+            cmd,
+            "{:.4},{:.4},{},{}",
+            secs(c.header.stamp_ns),
+            c.phi,
+            c.iteration,
+            c.enable
+        );
+        for i in 0..4 {
+            let _ = write!(cmd, ",{:.4},{:.4}", c.duty_pos[i], c.duty_neg[i]);
+        }
+        cmd.push('\n');
+    }
+    std::fs::write(out.join("commands.csv"), cmd)?;
+
+    // The picture: arena, obstacles, boxes, plan, body outlines every 2 s, centroid track.
+    let Some(arena) = sc.arena.as_ref() else {
+        bail!("scenario without an arena");
+    };
+    let mut series = vec![
+        Series::line(
+            "",
+            vec![
+                (arena.min[0], arena.min[1]),
+                (arena.max[0], arena.min[1]),
+                (arena.max[0], arena.max[1]),
+                (arena.min[0], arena.max[1]),
+                (arena.min[0], arena.min[1]),
+            ],
+        )
+        .with_color((0, 0, 0)),
+    ];
+    for (k, b) in boxes.iter().enumerate() {
+        let mut o: Vec<(f64, f64)> = b.outline(12).iter().map(|p| (p[0], p[1])).collect();
+        if let Some(f) = o.first().copied() {
+            o.push(f);
+        }
+        series.push(
+            Series::dashed(if k == 0 { "bounding boxes" } else { "" }, o)
+                .with_color((255, 150, 40)),
+        );
+    }
+    series.push(
+        Series::line(
+            "planned path",
+            path.nodes().iter().map(|n| (n.pose.x, n.pose.y)).collect(),
+        )
+        .with_color((214, 39, 40)),
+    );
+    let mut next_outline = f64::NEG_INFINITY;
+    let mut first = true;
+    for m in mocap {
+        let t = secs(m.header.stamp_ns);
+        if t >= next_outline {
+            next_outline = t + 2.0;
+            series.push(
+                Series::line(
+                    if first { "body every 2 s" } else { "" },
+                    m.markers().iter().map(|p| (p[0], p[1])).collect(),
+                )
+                .with_color((31, 119, 180)),
+            );
+            first = false;
+        }
+    }
+    let track: Vec<(f64, f64)> = mocap
+        .iter()
+        .map(|m| {
+            let mk = m.markers();
+            let n = mk.len().max(1) as f64;
+            (
+                mk.iter().map(|p| p[0]).sum::<f64>() / n,
+                mk.iter().map(|p| p[1]).sum::<f64>() / n,
+            )
+        })
+        .collect();
+    series.push(Series::line("centroid", track).with_color((44, 160, 44)));
+    let circles = sc
+        .obstacle_list()
+        .iter()
+        .map(|o| (o.center[0], o.center[1], o.radius()))
+        .collect();
+    let plan_panel = Panel {
+        title: format!(
+            "{}: plan, boxes and the snake (reached: {})",
+            sc.name,
+            if summary.reached { "yes" } else { "no" }
+        ),
+        x_label: "x (m)".into(),
+        y_label: "y (m)".into(),
+        series,
+        circles,
+        equal_aspect: true,
+        ..Default::default()
+    };
+    let angle_panel = Panel {
+        title: "bending angles".into(),
+        x_label: "t (s)".into(),
+        y_label: "angle (rad)".into(),
+        series: (0..4)
+            .map(|i| {
+                Series::line(
+                    format!("module {}", i + 1),
+                    states
+                        .iter()
+                        .map(|s| (secs(s.header.stamp_ns), s.angle[i]))
+                        .collect(),
+                )
+            })
+            .collect(),
+        ..Default::default()
+    };
+    write_svg(&out.join("navigate.svg"), (1000, 800), 1, 1, &[plan_panel])?;
+    write_svg(&out.join("angles.svg"), (1200, 400), 1, 1, &[angle_panel])?;
+    Ok(())
+}

@@ -1,0 +1,202 @@
+//! `srs plan SCENARIO`: plan one scenario with either planner, print a summary (or JSON with every
+//! node) and draw the plan: arena, obstacles, path, every bounding box, start and goal arrows.
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use serde_json::json;
+use srs_planner::{Plan, Problem, planner_by_name, svg::plan_svg, wrap_angle};
+use srs_scenario::Obstacles;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The two planners of DESIGN §4.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PlannerName {
+    Astar,
+    Paper,
+}
+
+impl PlannerName {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlannerName::Astar => "astar",
+            PlannerName::Paper => "paper",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct CmdArgs {
+    /// Scenario file with arena, start, goal, robot and an [[obstacle]] list.
+    pub scenario: PathBuf,
+    #[arg(long, value_enum, default_value_t = PlannerName::Astar)]
+    pub planner: PlannerName,
+    /// Print one JSON object (summary and every node) instead of the text summary.
+    #[arg(long)]
+    pub json: bool,
+    /// SVG to write (default: out/plan-<scenario name>.svg).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Box sides from a table written by `srs calibrate` (×1.5, the paper's safety factor).
+    #[arg(long)]
+    pub calibration: Option<PathBuf>,
+}
+
+/// What the summary reports about a plan, beyond the plan itself.
+struct Summary {
+    plan_ms: f64,
+    position_error: f64,
+    heading_error: f64,
+    lower_bound: f64,
+}
+
+pub fn run(a: &CmdArgs) -> Result<()> {
+    let scenario = crate::calib_use::load_scenario(&a.scenario, a.calibration.as_deref())?;
+    let problem = Problem::from_scenario(&scenario)
+        .with_context(|| format!("scenario {} cannot be planned", a.scenario.display()))?;
+    if matches!(scenario.obstacles, Some(Obstacles::Grid(_))) {
+        eprintln!(
+            "note: {} lists its obstacles as a study grid; planning without them (the study is `srs study fig7`)",
+            a.scenario.display()
+        );
+    }
+    let name = a.planner.as_str();
+    let planner = planner_by_name(name).context("planner not built in")?;
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("out/plan-{}.svg", scenario.name)));
+
+    let t0 = Instant::now();
+    let result = planner.plan(&problem);
+    let plan_ms = t0.elapsed().as_secs_f64() * 1e3;
+
+    // The request is drawn even without a plan: it shows what blocked the search.
+    write_svg(&out, &problem, result.as_ref().ok())?;
+    let plan = match result {
+        Ok(p) => p,
+        Err(e) => {
+            if a.json {
+                let v = json!({"scenario": scenario.name, "planner": name, "ok": false,
+                               "reason": e.reason(), "message": e.to_string(),
+                               "plan_time_ms": plan_ms, "svg": out.display().to_string()});
+                emit(&format!("{v}\n"))?;
+            }
+            bail!(
+                "{name} found no plan for {} ({}): {e}; the request is drawn in {}",
+                scenario.name,
+                e.reason(),
+                out.display()
+            );
+        }
+    };
+    // An independent check of what the planner returned: a bad plan is a bug, say so loudly.
+    plan.verify(&problem)
+        .map_err(|e| anyhow::anyhow!("{name} returned a plan that fails verification: {e}"))?;
+
+    let end = plan.end();
+    let s = Summary {
+        plan_ms,
+        position_error: end.distance(&problem.goal),
+        heading_error: wrap_angle(end.theta - problem.goal.theta),
+        lower_bound: problem.dubins_lower_bound(),
+    };
+    if a.json {
+        emit(&format!("{}\n", to_json(&scenario.name, &plan, &s, &out)))
+    } else {
+        emit(&summary(&scenario.name, &problem, &plan, &s, &out))
+    }
+}
+
+/// Writes to stdout; a reader that went away (`| head`) is not an error.
+fn emit(text: &str) -> Result<()> {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e).context("writing to stdout"),
+        _ => Ok(()),
+    }
+}
+
+fn write_svg(out: &Path, problem: &Problem, plan: Option<&Plan>) -> Result<()> {
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let svg = plan_svg(problem, plan, 900)?;
+    std::fs::write(out, svg).with_context(|| format!("writing {}", out.display()))
+}
+
+fn ratio(length: f64, lower_bound: f64) -> Option<f64> {
+    (lower_bound > 0.0).then(|| length / lower_bound)
+}
+
+fn summary(name: &str, problem: &Problem, plan: &Plan, s: &Summary, out: &Path) -> String {
+    let joins = plan.segments.iter().filter(|g| g.join).count();
+    let mut t = String::new();
+    let _ = writeln!(t, "scenario    {name}");
+    let _ = writeln!(t, "planner     {}", plan.planner);
+    let _ = writeln!(
+        t,
+        "nodes       {} ({} primitives + {joins} joining segment)",
+        plan.poses.len(),
+        plan.segments.len() - joins
+    );
+    let _ = writeln!(
+        t,
+        "length      {:.3} m, {:.1} s at {} m/s",
+        plan.length,
+        plan.times.last().copied().unwrap_or(0.0),
+        problem.robot.speed
+    );
+    let _ = writeln!(t, "plan time   {:.3} ms", s.plan_ms);
+    let _ = writeln!(t, "expansions  {}", plan.expansions);
+    let _ = writeln!(
+        t,
+        "end error   {:.4} m (tolerance {}), {:.2} deg (tolerance {:.2})",
+        s.position_error,
+        problem.position_tolerance,
+        s.heading_error.to_degrees(),
+        problem.heading_tolerance.to_degrees()
+    );
+    let _ = writeln!(
+        t,
+        "dubins      {:.3} m lower bound; length ratio {}",
+        s.lower_bound,
+        ratio(plan.length, s.lower_bound).map_or("-".into(), |r| format!("{r:.3}"))
+    );
+    let _ = writeln!(t, "svg         {}", out.display());
+    t
+}
+
+fn to_json(name: &str, plan: &Plan, s: &Summary, out: &Path) -> serde_json::Value {
+    // Node i carries the segment from it to node i+1 (none on the last), as in the path message.
+    let nodes: Vec<_> = plan
+        .poses
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let mut n = json!({"x_m": p.x, "y_m": p.y, "theta_rad": p.theta, "t_s": plan.times[i]});
+            if let Some(g) = plan.segments.get(i) {
+                n["segment"] = json!({"alpha_rad": g.alpha, "duration_s": g.duration,
+                    "length_m": g.length, "w_left_m": g.w_left, "w_right_m": g.w_right,
+                    "join": g.join});
+            }
+            n
+        })
+        .collect();
+    json!({
+        "scenario": name,
+        "planner": plan.planner,
+        "ok": true,
+        "n_nodes": plan.poses.len(),
+        "length_m": plan.length,
+        "plan_time_ms": s.plan_ms,
+        "expansions": plan.expansions,
+        "end_error": {"position_m": s.position_error, "heading_rad": s.heading_error},
+        "dubins_lower_bound_m": s.lower_bound,
+        "length_ratio": ratio(plan.length, s.lower_bound),
+        "svg": out.display().to_string(),
+        "nodes": nodes,
+    })
+}
