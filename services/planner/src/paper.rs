@@ -49,7 +49,7 @@ impl Default for PaperConfig {
         Self {
             g_weight: 0.01,
             xy_cell: 0.25,
-            max_expansions: 20_000,
+            max_expansions: 200_000,
         }
     }
 }
