@@ -1,0 +1,89 @@
+//! The ILC process in the sim pipeline (sim at 4× real time on the sim clock): the learning runs
+//! period by period and the snake then goes straight, where open loop it veers (Fig. 4).
+
+use srs_e2e::*;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+fn srs(prefix: &str, args: &[&str]) -> Command {
+    let mut c = Command::new(bin("srs"));
+    c.args(args).args(["--prefix", prefix]);
+    c
+}
+
+fn try_last(prefix: &str, topic: &str) -> Option<serde_json::Value> {
+    let out = run(&mut srs(prefix, &["echo", topic, "--json", "-n", "1", "--timeout", "10"]), Duration::from_secs(30));
+    json_lines(&out).pop()
+}
+
+fn last(prefix: &str, topic: &str) -> serde_json::Value {
+    try_last(prefix, topic).unwrap_or_else(|| panic!("no {topic} message"))
+}
+
+#[test]
+fn ilc_process_learns_and_the_snake_goes_straight() {
+    let prefix = unique_prefix("ilc");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let dir = std::env::temp_dir().join(&prefix);
+    std::fs::create_dir_all(&dir).unwrap();
+    let pipeline = dir.join("ilc.toml");
+    let deploy = root.join("deploy").canonicalize().unwrap();
+    std::fs::write(
+        &pipeline,
+        format!(
+            r#"
+name = "ilc-e2e"
+[[role]]
+name = "link"
+implementation = "sim"
+binary = "srs-sim"
+args = ["--scenario", "{d}/scenarios/ilc-straight.toml", "--speed", "4"]
+[[role]]
+name = "sensing"
+binary = "srs-sensing"
+config = "{d}/config/sensing.toml"
+depends_on = ["link"]
+[[role]]
+name = "controller"
+implementation = "ilc"
+binary = "srs-ilc"
+config = "{d}/config/ilc-straight.toml"
+depends_on = ["sensing"]
+"#,
+            d = deploy.display()
+        ),
+    )
+    .unwrap();
+    let mut launcher = Proc::spawn(
+        "srs up",
+        Command::new(bin("srs"))
+            .arg("up")
+            .arg(&pipeline)
+            .args(["--prefix", &prefix, "--clock", "source"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+    );
+    // Ten learning periods (1 Hz gait) after the open loop and the observation.
+    let cmd = wait_for(Duration::from_secs(60), || {
+        let c = try_last(&prefix, "command")?;
+        (c["iteration"].as_u64().unwrap_or(0) >= 10).then_some(c)
+    })
+    .expect("the ILC never reached 10 iterations");
+    assert_eq!(cmd["enable"], true);
+    let duties: Vec<f64> = cmd["duty_pos"].as_array().unwrap().iter().chain(cmd["duty_neg"].as_array().unwrap()).map(|v| v.as_f64().unwrap()).collect();
+    assert!(duties.iter().any(|d| *d < 0.99), "the ILC never moved a duty off 1: {duties:?}");
+    // Straight: heading change per metre over the next stretch (open loop: about 0.24 rad/m).
+    let a = last(&prefix, "state");
+    std::thread::sleep(Duration::from_secs(2));
+    let b = last(&prefix, "state");
+    let (pa, pb) = (&a["pose"], &b["pose"]);
+    let dist = ((pb[0].as_f64().unwrap() - pa[0].as_f64().unwrap()).powi(2) + (pb[1].as_f64().unwrap() - pa[1].as_f64().unwrap()).powi(2)).sqrt();
+    let mut turn = pb[2].as_f64().unwrap() - pa[2].as_f64().unwrap();
+    turn = (turn + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    assert!(dist > 0.3, "moved only {dist} m in 2 s at 4× real time");
+    assert!(turn.abs() / dist < 0.1, "heading drift {} rad/m under ILC", turn.abs() / dist);
+    let status = launcher.interrupt_and_wait(Duration::from_secs(15)).expect("launcher did not stop");
+    assert!(status.success());
+    assert!(leftover_files(&prefix).is_empty());
+    let _ = std::fs::remove_dir_all(&dir);
+}
