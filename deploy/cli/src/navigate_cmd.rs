@@ -57,6 +57,8 @@ pub struct Summary {
     pub path_length_m: f64,
     pub max_cross_track_m: f64,
     pub body_inside_boxes: f64,
+    /// Farthest any body point got outside the boxes, m.
+    pub max_excursion_m: f64,
     pub collision_samples: usize,
     pub mocap_samples: usize,
     pub phi_rate_limit: Option<f64>,
@@ -265,11 +267,24 @@ pub fn run(a: &NavArgs) -> Result<()> {
         .map(|o| [o.center[0], o.center[1], o.radius()])
         .collect();
     let mut inside = 0usize;
+    let mut outside: Vec<(f64, f64)> = Vec::new();
     let mut collisions = 0usize;
     for m in &tracked_mocap {
         let pts = body_points(m);
-        if pts.iter().all(|p| extended.iter().any(|b| b.contains(*p))) {
+        // How far the worst body point is from every box (0 when the body is inside).
+        let excursion = pts
+            .iter()
+            .map(|p| {
+                extended
+                    .iter()
+                    .map(|b| b.distance_to_point(*p))
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .fold(0.0, f64::max);
+        if excursion == 0.0 {
             inside += 1;
+        } else {
+            outside.push((secs(m.header.stamp_ns), excursion));
         }
         let hit = pts.iter().any(|p| {
             p[0] <= arena.min[0]
@@ -314,10 +329,16 @@ pub fn run(a: &NavArgs) -> Result<()> {
         } else {
             inside as f64 / tracked_mocap.len() as f64
         },
+        max_excursion_m: outside.iter().map(|o| o.1).fold(0.0, f64::max),
         collision_samples: collisions,
         mocap_samples: tracked_mocap.len(),
         phi_rate_limit: a.phi_rate_limit,
     };
+    let mut csv = String::from("t_s,excursion_m\n");
+    for (t, e) in &outside {
+        let _ = writeln!(csv, "{t:.4},{e:.4}");
+    }
+    std::fs::write(out.join("outside.csv"), csv)?;
     write_outputs(
         &out,
         &sc,
@@ -364,6 +385,10 @@ fn print_summary(s: &Summary, goal: &srs_scenario::Goal) {
         "whole body inside the boxes",
         s.body_inside_boxes * 100.0,
         s.mocap_samples
+    );
+    println!(
+        "{:<34} {:.3} m",
+        "farthest outside the boxes", s.max_excursion_m
     );
     println!("{:<34} {}", "samples with a collision", s.collision_samples);
 }
