@@ -74,7 +74,7 @@ impl Default for AStarConfig {
             weight: 1.5,
             slack: 0.1,
             max_expansions: 200_000,
-            turn_penalty: 0.05,
+            turn_penalty: 0.15,
             join_penalty: 40.0,
         }
     }
