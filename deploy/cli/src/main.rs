@@ -93,17 +93,18 @@ enum Cmd {
     },
 }
 
-fn default_pipeline() -> PathBuf {
-    let rel = PathBuf::from("deploy/pipelines/sim.toml");
-    if rel.is_file() {
-        return rel;
+/// A file of this checkout: relative to the working directory, else to `target/<profile>/srs`
+/// (two levels up from the executable's directory is the repository).
+pub(crate) fn repo_file(rel: &str) -> PathBuf {
+    let p = PathBuf::from(rel);
+    if p.is_file() {
+        return p;
     }
-    // `target/<profile>/srs` of a checkout: two levels up is the repository.
     std::env::current_exe()
         .ok()
-        .and_then(|e| e.parent()?.parent()?.parent().map(|r| r.join(&rel)))
+        .and_then(|e| e.parent()?.parent()?.parent().map(|r| r.join(rel)))
         .filter(|p| p.is_file())
-        .unwrap_or(rel)
+        .unwrap_or(p)
 }
 
 fn main() -> Result<()> {
@@ -115,7 +116,7 @@ fn main() -> Result<()> {
             stop_timeout,
         } => {
             init_tracing(common.log_format);
-            let path = pipeline.unwrap_or_else(default_pipeline);
+            let path = pipeline.unwrap_or_else(|| repo_file("deploy/pipelines/sim.toml"));
             let pipeline = Pipeline::load(&path)?;
             let exe_dir = std::env::current_exe()
                 .context("locating the srs executable")?

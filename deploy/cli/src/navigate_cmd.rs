@@ -80,18 +80,6 @@ fn secs(ns: u64) -> f64 {
     ns as f64 * 1e-9
 }
 
-fn repo_file(rel: &str) -> PathBuf {
-    let p = PathBuf::from(rel);
-    if p.is_file() {
-        return p;
-    }
-    std::env::current_exe()
-        .ok()
-        .and_then(|e| e.parent()?.parent()?.parent().map(|r| r.join(rel)))
-        .filter(|p| p.is_file())
-        .unwrap_or(p)
-}
-
 /// The bounding box of segment i of a published path (Eq. 6 primitives; the joining segment is
 /// a straight box along its chord).
 pub fn footprints(path: &Path) -> Vec<Footprint> {
@@ -157,7 +145,7 @@ pub fn run(a: &NavArgs) -> Result<()> {
     let pipeline_path = a
         .pipeline
         .clone()
-        .unwrap_or_else(|| repo_file("deploy/pipelines/navigate.toml"));
+        .unwrap_or_else(|| crate::repo_file("deploy/pipelines/navigate.toml"));
     let pipeline = Pipeline::load(&pipeline_path)?;
     let prefix = format!("nav_{}_", std::process::id());
     let common = CommonArgs {
