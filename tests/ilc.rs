@@ -12,7 +12,13 @@ fn srs(prefix: &str, args: &[&str]) -> Command {
 }
 
 fn try_last(prefix: &str, topic: &str) -> Option<serde_json::Value> {
-    let out = run(&mut srs(prefix, &["echo", topic, "--json", "-n", "1", "--timeout", "10"]), Duration::from_secs(30));
+    let out = run(
+        &mut srs(
+            prefix,
+            &["echo", topic, "--json", "-n", "1", "--timeout", "10"],
+        ),
+        Duration::from_secs(30),
+    );
     json_lines(&out).pop()
 }
 
@@ -70,19 +76,36 @@ depends_on = ["sensing"]
     })
     .expect("the ILC never reached 10 iterations");
     assert_eq!(cmd["enable"], true);
-    let duties: Vec<f64> = cmd["duty_pos"].as_array().unwrap().iter().chain(cmd["duty_neg"].as_array().unwrap()).map(|v| v.as_f64().unwrap()).collect();
-    assert!(duties.iter().any(|d| *d < 0.99), "the ILC never moved a duty off 1: {duties:?}");
+    let duties: Vec<f64> = cmd["duty_pos"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .chain(cmd["duty_neg"].as_array().unwrap())
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(
+        duties.iter().any(|d| *d < 0.99),
+        "the ILC never moved a duty off 1: {duties:?}"
+    );
     // Straight: heading change per metre over the next stretch (open loop: about 0.24 rad/m).
     let a = last(&prefix, "state");
     std::thread::sleep(Duration::from_secs(2));
     let b = last(&prefix, "state");
     let (pa, pb) = (&a["pose"], &b["pose"]);
-    let dist = ((pb[0].as_f64().unwrap() - pa[0].as_f64().unwrap()).powi(2) + (pb[1].as_f64().unwrap() - pa[1].as_f64().unwrap()).powi(2)).sqrt();
+    let dist = ((pb[0].as_f64().unwrap() - pa[0].as_f64().unwrap()).powi(2)
+        + (pb[1].as_f64().unwrap() - pa[1].as_f64().unwrap()).powi(2))
+    .sqrt();
     let mut turn = pb[2].as_f64().unwrap() - pa[2].as_f64().unwrap();
     turn = (turn + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
     assert!(dist > 0.3, "moved only {dist} m in 2 s at 4× real time");
-    assert!(turn.abs() / dist < 0.1, "heading drift {} rad/m under ILC", turn.abs() / dist);
-    let status = launcher.interrupt_and_wait(Duration::from_secs(15)).expect("launcher did not stop");
+    assert!(
+        turn.abs() / dist < 0.1,
+        "heading drift {} rad/m under ILC",
+        turn.abs() / dist
+    );
+    let status = launcher
+        .interrupt_and_wait(Duration::from_secs(15))
+        .expect("launcher did not stop");
     assert!(status.success());
     assert!(leftover_files(&prefix).is_empty());
     let _ = std::fs::remove_dir_all(&dir);
