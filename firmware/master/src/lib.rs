@@ -399,12 +399,17 @@ impl<I2C: I2c> Master<I2C> {
     }
 }
 
+/// Commands come as the robot's radio delivers them (0x90, or 0x81 on 802.15.4), or as the base
+/// station sent them (0x10) when the UART is wired straight to it (a bench cable or the
+/// firmware-in-the-loop pty, with no radios in between).
 fn classify(frame: &Frame<'_>) -> Incoming {
     match frame.frame_type() {
-        frame_type::RECEIVE_PACKET | frame_type::RX16 => match frame.rf_data() {
-            Some(data) => Incoming::Command(CommandPayload::decode(data).map_err(|_| ())),
-            None => Incoming::Command(Err(())),
-        },
+        frame_type::RECEIVE_PACKET | frame_type::RX16 | frame_type::TRANSMIT_REQUEST => {
+            match frame.rf_data() {
+                Some(data) => Incoming::Command(CommandPayload::decode(data).map_err(|_| ())),
+                None => Incoming::Command(Err(())),
+            }
+        }
         _ => Incoming::Ignored,
     }
 }
