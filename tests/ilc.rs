@@ -5,12 +5,6 @@ use srs_e2e::*;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-fn srs(prefix: &str, args: &[&str]) -> Command {
-    let mut c = Command::new(bin("srs"));
-    c.args(args).args(["--prefix", prefix]);
-    c
-}
-
 fn try_last(prefix: &str, topic: &str) -> Option<serde_json::Value> {
     let out = run(
         &mut srs(

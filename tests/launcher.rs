@@ -5,12 +5,6 @@ use srs_e2e::*;
 use std::process::Command;
 use std::time::Duration;
 
-fn srs(prefix: &str, args: &[&str]) -> Command {
-    let mut c = Command::new(bin("srs"));
-    c.args(args).args(["--prefix", prefix]);
-    c
-}
-
 /// Heartbeats seen for a while: (role, pid, state).
 fn heartbeats(prefix: &str) -> Vec<(String, u64, String)> {
     let out = run(

@@ -50,12 +50,6 @@ impl I2c for Modules {
     }
 }
 
-fn srs(prefix: &str, args: &[&str]) -> Command {
-    let mut c = Command::new(bin("srs"));
-    c.args(args).args(["--prefix", prefix]);
-    c
-}
-
 fn telemetry(prefix: &str, n: &str) -> Vec<serde_json::Value> {
     json_lines(&run(
         &mut srs(

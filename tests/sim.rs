@@ -6,12 +6,6 @@ use srs_e2e::*;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-fn srs(prefix: &str, args: &[&str]) -> Command {
-    let mut c = Command::new(bin("srs"));
-    c.args(args).args(["--prefix", prefix]);
-    c
-}
-
 fn ready(prefix: &str, roles: &[&str]) -> bool {
     let out = run(
         &mut srs(

@@ -129,6 +129,13 @@ pub fn run(cmd: &mut Command, timeout: Duration) -> Output {
     }
 }
 
+/// `srs ARGS --prefix PREFIX`: a CLI call against one test's pipeline.
+pub fn srs(prefix: &str, args: &[&str]) -> Command {
+    let mut c = Command::new(bin("srs"));
+    c.args(args).args(["--prefix", prefix]);
+    c
+}
+
 /// Lines of stdout parsed as JSON (non-JSON lines are skipped).
 pub fn json_lines(out: &Output) -> Vec<serde_json::Value> {
     String::from_utf8_lossy(&out.stdout)
