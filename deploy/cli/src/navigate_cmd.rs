@@ -80,33 +80,6 @@ fn secs(ns: u64) -> f64 {
     ns as f64 * 1e-9
 }
 
-/// The bounding box of segment i of a published path (Eq. 6 primitives; the joining segment is
-/// a straight box along its chord).
-pub fn footprints(path: &Path) -> Vec<Footprint> {
-    let nodes = path.nodes();
-    nodes
-        .windows(2)
-        .map(|w| {
-            let (a, b) = (w[0], w[1]);
-            let chord = ((b.pose.x - a.pose.x).powi(2) + (b.pose.y - a.pose.y).powi(2)).sqrt();
-            let p = srs_planner::Pose::new(a.pose.x, a.pose.y, a.pose.theta);
-            if a.alpha.abs() < 1e-12 {
-                let dir = (b.pose.y - a.pose.y).atan2(b.pose.x - a.pose.x);
-                let p = srs_planner::Pose::new(
-                    a.pose.x,
-                    a.pose.y,
-                    if chord > 0.0 { dir } else { a.pose.theta },
-                );
-                Footprint::new(p, 0.0, chord, a.w_left, a.w_right)
-            } else {
-                // Arc length from the chord: L = chord · α / (2 sin(α/2)).
-                let len = chord * a.alpha / (2.0 * (a.alpha / 2.0).sin());
-                Footprint::new(p, a.alpha, len.abs(), a.w_left, a.w_right)
-            }
-        })
-        .collect()
-}
-
 /// Points along the body from a mocap frame: markers and the midpoints between them.
 fn body_points(m: &MocapFrame) -> Vec<[f64; 2]> {
     let mk = m.markers();
@@ -208,7 +181,7 @@ pub fn run(a: &NavArgs) -> Result<()> {
     if path.status() != PathStatus::Ok {
         bail!("the planner could not plan {}: {}", sc.name, path.reason);
     }
-    let boxes = footprints(&path);
+    let boxes = srs_planner::msgs::footprints_of_path(&path);
     let nodes = path.nodes();
     // The boxes sweep the centroid, so at the start the tail and at the goal the head stick out
     // along the path by up to half a body; the in-box share counts those parts as inside.

@@ -16,7 +16,7 @@ use srs_msgs::{
 };
 use srs_scenario::{Arena, BoxModel, CalibrationRow, Obstacle, Robot, RobotParams, Scenario};
 
-use crate::geometry::Pose;
+use crate::geometry::{Footprint, Pose};
 use crate::plan::{Plan, PlanError, Problem, planner_by_name};
 
 fn invalid(field: &str, message: impl std::fmt::Display) -> PlanError {
@@ -321,6 +321,34 @@ pub fn serve(req: &PlanRequest, default_limit: Duration) -> Path {
     };
     path.header.origin_ns = req.header.origin_ns;
     path
+}
+
+/// The inverse of [`path_from_plan`] for the boxes: the bounding box of each segment of a
+/// published path (Eq. 6 primitives; the joining segment is
+/// a straight box along its chord).
+pub fn footprints_of_path(path: &Path) -> Vec<Footprint> {
+    let nodes = path.nodes();
+    nodes
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let chord = ((b.pose.x - a.pose.x).powi(2) + (b.pose.y - a.pose.y).powi(2)).sqrt();
+            let p = Pose::new(a.pose.x, a.pose.y, a.pose.theta);
+            if a.alpha.abs() < 1e-12 {
+                let dir = (b.pose.y - a.pose.y).atan2(b.pose.x - a.pose.x);
+                let p = Pose::new(
+                    a.pose.x,
+                    a.pose.y,
+                    if chord > 0.0 { dir } else { a.pose.theta },
+                );
+                Footprint::new(p, 0.0, chord, a.w_left, a.w_right)
+            } else {
+                // Arc length from the chord: L = chord · α / (2 sin(α/2)).
+                let len = chord * a.alpha / (2.0 * (a.alpha / 2.0).sin());
+                Footprint::new(p, a.alpha, len.abs(), a.w_left, a.w_right)
+            }
+        })
+        .collect()
 }
 
 #[cfg(test)]
