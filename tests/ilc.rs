@@ -2,7 +2,6 @@
 //! period by period and the snake then goes straight, where open loop it veers (Fig. 4).
 
 use srs_e2e::*;
-use std::process::{Command, Stdio};
 use std::time::Duration;
 
 fn try_last(prefix: &str, topic: &str) -> Option<serde_json::Value> {
@@ -54,15 +53,7 @@ depends_on = ["sensing"]
         ),
     )
     .unwrap();
-    let mut launcher = Proc::spawn(
-        "srs up",
-        Command::new(bin("srs"))
-            .arg("up")
-            .arg(&pipeline)
-            .args(["--prefix", &prefix, "--clock", "source"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null()),
-    );
+    let mut launcher = launch(&pipeline, &prefix, &["--clock", "source"]);
     // Ten learning periods (1 Hz gait) after the open loop and the observation.
     let cmd = wait_for(Duration::from_secs(60), || {
         let c = try_last(&prefix, "command")?;

@@ -7,7 +7,6 @@ use embedded_hal::i2c::{ErrorKind, ErrorType, I2c, Operation};
 use srs_e2e::*;
 use srs_firmware_master::{Master, MasterConfig};
 use std::io::{Read, Write};
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// Four modules whose bending angle follows the net drive of their two chambers.
@@ -106,15 +105,7 @@ depends_on = ["sensing"]
         ),
     )
     .unwrap();
-    let mut launcher = Proc::spawn(
-        "srs up",
-        Command::new(bin("srs"))
-            .arg("up")
-            .arg(&pipeline)
-            .args(["--prefix", &prefix])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null()),
-    );
+    let mut launcher = launch(&pipeline, &prefix, &[]);
     let mut master = Master::new(
         Modules::default(),
         MasterConfig {

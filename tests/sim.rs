@@ -3,7 +3,7 @@
 //! valves and the snake comes to rest within 0.5 s.
 
 use srs_e2e::*;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::Duration;
 
 fn ready(prefix: &str, roles: &[&str]) -> bool {
@@ -64,15 +64,7 @@ fn sim_pipeline_moves_and_the_dead_man_stops_it() {
     let prefix = unique_prefix("sim");
     let pipeline =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/pipelines/sim.toml");
-    let mut launcher = Proc::spawn(
-        "srs up",
-        Command::new(bin("srs"))
-            .arg("up")
-            .arg(&pipeline)
-            .args(["--prefix", &prefix])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null()),
-    );
+    let mut launcher = launch(&pipeline, &prefix, &[]);
     assert!(
         wait_for(Duration::from_secs(30), || ready(
             &prefix,

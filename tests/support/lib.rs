@@ -136,6 +136,20 @@ pub fn srs(prefix: &str, args: &[&str]) -> Command {
     c
 }
 
+/// `srs up PIPELINE --prefix PREFIX EXTRA…` with its output discarded, stopped and reaped on drop.
+pub fn launch(pipeline: &Path, prefix: &str, extra: &[&str]) -> Proc {
+    Proc::spawn(
+        "srs up",
+        Command::new(bin("srs"))
+            .arg("up")
+            .arg(pipeline)
+            .args(["--prefix", prefix])
+            .args(extra)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+    )
+}
+
 /// Lines of stdout parsed as JSON (non-JSON lines are skipped).
 pub fn json_lines(out: &Output) -> Vec<serde_json::Value> {
     String::from_utf8_lossy(&out.stdout)
