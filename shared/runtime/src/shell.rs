@@ -4,11 +4,14 @@ use crate::args::{CommonArgs, LogFormat, WaitMode};
 use crate::clock::now_ns;
 use crate::ports::{Counters, Pub, Sub, iox_config};
 use anyhow::{Context, Result, anyhow};
+use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use srs_msgs::{FixedStr, Heartbeat, Message, RoleState};
 use std::rc::Rc;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
@@ -52,6 +55,8 @@ pub struct Shell {
     errors: u64,
     last_error: String,
     tick: Duration,
+    /// A termination request seen before the loop started (see `signal_flag`).
+    stop_requested: bool,
 }
 
 /// What the step closure sees of the shell on each pass.
@@ -123,7 +128,22 @@ impl Shell {
             errors: 0,
             last_error: String::new(),
             tick: HEARTBEAT_PERIOD,
+            stop_requested: false,
         })
+    }
+
+    /// A flag raised by `signal` (e.g. `libc::SIGUSR1`), for a role's own signals (fault
+    /// injection, reload). iceoryx2 installs its handlers for every non-fatal signal on its
+    /// first signal check and would replace one registered earlier, so that check is made here
+    /// first; a SIGINT/SIGTERM it finds stops [`Shell::run`] at once.
+    pub fn signal_flag(&mut self, signal: i32) -> Result<Arc<AtomicBool>> {
+        if terminated(self.node.wait(Duration::ZERO)) {
+            self.stop_requested = true;
+        }
+        let flag = Arc::new(AtomicBool::new(false));
+        signal_hook::flag::register(signal, Arc::clone(&flag))
+            .with_context(|| format!("installing a handler for signal {signal}"))?;
+        Ok(flag)
     }
 
     pub fn node(&self) -> &Node<ipc::Service> {
@@ -206,6 +226,7 @@ impl Shell {
             snake = self.args.snake, prefix = %self.args.prefix, wait = self.args.wait.as_str(), "ready");
         let mut next_hb = Instant::now() + HEARTBEAT_PERIOD;
         let result = match self.args.wait {
+            _ if self.stop_requested => Ok(()),
             WaitMode::Poll => self.run_poll(&mut step, &mut next_hb),
             WaitMode::Event => self.run_event(&mut step, &mut next_hb),
         };
@@ -252,13 +273,13 @@ impl Shell {
                 // Spinning: look for signals once a millisecond, not on every pass.
                 let now = Instant::now();
                 if now >= next_signal_check {
-                    if self.node.wait(Duration::ZERO).is_err() {
+                    if terminated(self.node.wait(Duration::ZERO)) {
                         return Ok(());
                     }
                     next_signal_check = now + Duration::from_millis(1);
                 }
                 std::hint::spin_loop();
-            } else if self.node.wait(interval).is_err() {
+            } else if terminated(self.node.wait(interval)) {
                 return Ok(());
             }
         }
@@ -289,9 +310,10 @@ impl Shell {
             let drain = |_id: WaitSetAttachmentId<ipc::Service>| CallbackProgression::Continue;
             let res = if listeners.is_empty() {
                 // Nothing to listen to (a pure source): sleep, still answering signals.
-                match self.node.wait(timeout) {
-                    Ok(()) => WaitSetRunResult::AllEventsHandled,
-                    Err(_) => WaitSetRunResult::TerminationRequest,
+                if terminated(self.node.wait(timeout)) {
+                    WaitSetRunResult::TerminationRequest
+                } else {
+                    WaitSetRunResult::AllEventsHandled
                 }
             } else {
                 waitset
@@ -302,10 +324,17 @@ impl Shell {
             for l in &listeners {
                 let _ = l.try_wait(|_| {});
             }
-            match res {
-                WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => return Ok(()),
-                _ => {}
+            // An `Interrupt` is any other signal (a fault-injection SIGUSR1, a SIGCHLD): go on;
+            // a SIGINT/SIGTERM behind it is seen by the next wait, which checks first.
+            if res == WaitSetRunResult::TerminationRequest {
+                return Ok(());
             }
         }
     }
+}
+
+/// Only SIGINT/SIGTERM end the loop. iceoryx2 reports any other signal that cuts a sleep short
+/// as `Interrupt`, and checks for a termination request before every sleep.
+fn terminated(r: Result<(), NodeWaitFailure>) -> bool {
+    matches!(r, Err(NodeWaitFailure::TerminationRequest))
 }
