@@ -11,8 +11,8 @@
 use std::time::{Duration, Instant};
 
 use srs_msgs::{
-    self as m, Circle, MAX_CALIBRATION_ROWS, MAX_OBSTACLES, Path, PathNode, PlanRequest,
-    PlannerKind, RobotSpec, WorldSpec,
+    self as m, MAX_CALIBRATION_ROWS, MAX_OBSTACLES, Path, PathNode, PlanRequest, PlannerKind,
+    RobotSpec, WorldSpec,
 };
 use srs_scenario::{Arena, BoxModel, CalibrationRow, Obstacle, Robot, RobotParams, Scenario};
 
@@ -211,18 +211,6 @@ pub fn problem_from_request(req: &PlanRequest) -> Result<Problem, PlanError> {
     )
 }
 
-fn world_spec(arena: &Arena, obstacles: &[Obstacle]) -> Result<WorldSpec, PlanError> {
-    let circles: Vec<Circle> = obstacles
-        .iter()
-        .map(|o| Circle {
-            x: o.center[0],
-            y: o.center[1],
-            r: o.radius(),
-        })
-        .collect();
-    WorldSpec::new(arena.min, arena.max, &circles).map_err(|e| PlanError::Invalid(e.to_string()))
-}
-
 /// A scenario as a plan request (planner `astar`; change it with [`PlanRequest::set_planner`]):
 /// its arena, `[[obstacle]]` list, start, goal, robot, and the `[study]` time limit if any.
 pub fn request_from_scenario(s: &Scenario, request_id: u64) -> Result<PlanRequest, PlanError> {
@@ -238,7 +226,8 @@ pub fn request_from_scenario(s: &Scenario, request_id: u64) -> Result<PlanReques
     req.time_limit = s.study.map_or(0.0, |st| st.time_limit);
     req.set_planner(PlannerKind::Astar);
     req.robot = robot_to_spec(p.robot)?;
-    req.world = world_spec(p.arena, s.obstacle_list())?;
+    req.world = srs_scenario::world_spec(p.arena, s.obstacle_list())
+        .map_err(|e| PlanError::Invalid(e.to_string()))?;
     Ok(req)
 }
 

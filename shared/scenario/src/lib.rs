@@ -61,6 +61,7 @@ pub use study::{FieldInstance, fields_from_json, fields_to_json, fig7_field, fig
 use std::path::Path;
 
 use raw::RawScenario;
+use srs_msgs::{CapacityError, Circle, WorldSpec};
 use thiserror::Error;
 
 /// Capacities of the message contracts (srs-msgs), re-exported so a scenario that loads also fits
@@ -416,6 +417,31 @@ impl Scenario {
             _ => &[],
         }
     }
+
+    /// The arena and the obstacle list as the `World` message carries them; `None` without an
+    /// arena.
+    pub fn world(&self) -> std::result::Result<Option<WorldSpec>, CapacityError> {
+        self.arena
+            .as_ref()
+            .map(|a| world_spec(a, self.obstacle_list()))
+            .transpose()
+    }
+}
+
+/// An arena and obstacles as the `World` message carries them (an error past its capacity).
+pub fn world_spec(
+    arena: &Arena,
+    obstacles: &[Obstacle],
+) -> std::result::Result<WorldSpec, CapacityError> {
+    let circles: Vec<Circle> = obstacles
+        .iter()
+        .map(|o| Circle {
+            x: o.center[0],
+            y: o.center[1],
+            r: o.radius(),
+        })
+        .collect();
+    WorldSpec::new(arena.min, arena.max, &circles)
 }
 
 fn finite(field: &str, v: f64) -> Result<f64> {
