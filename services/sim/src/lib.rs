@@ -22,6 +22,7 @@
 //! * Turning: a positive steering offset φ turns the snake counter-clockwise
 //!   (left, θ increasing); negative φ clockwise. Checked in `tests/physics.rs`.
 
+pub mod fil;
 mod params;
 pub mod robot;
 mod sensors;
@@ -50,6 +51,8 @@ pub enum SimError {
     Step(f64),
     #[error("command drives {got} modules, the snake has {have}")]
     ModuleMismatch { got: usize, have: usize },
+    #[error("valve duty {value} of module {module} outside [0, 1]")]
+    Duty { module: usize, value: f32 },
     #[error("command time {0} is not finite")]
     CommandTime(f64),
     #[error("invalid gait command: {0}")]

@@ -2,7 +2,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use srs_control::{Gait, GaitOutput, GaitParams, MAX_MODULES};
+use srs_control::{ChamberValves, Gait, GaitOutput, GaitParams, Half, MAX_MODULES};
 
 use crate::SimError;
 use crate::params::{MAX_POINTS_PER_MODULE, MAX_STEP_S, MIN_STEP_S, SimParams};
@@ -169,6 +169,9 @@ pub struct Sim {
     t: f64,
     // Command side.
     gait: Option<Gait>,
+    /// Valve PWM duties (A, B) set from outside (firmware in the loop); while set they replace
+    /// the internal gait and its dead man, which the firmware then owns.
+    external: Option<[(f32, f32); MAX_MODULES]>,
     last_cmd: f64,
     cycles: f64,
     running: bool,
@@ -306,6 +309,7 @@ impl Sim {
             ang_mom: 0.0,
             t: 0.0,
             gait: None,
+            external: None,
             last_cmd: f64::NEG_INFINITY,
             cycles: 0.0,
             running: false,
@@ -372,7 +376,32 @@ impl Sim {
             });
         }
         self.gait = Some(gait);
+        self.external = None;
         self.last_cmd = now;
+        Ok(())
+    }
+
+    /// Drives the valves from outside: `duties[i]` = (A, B) PWM duty of module `i`, as the
+    /// module controller's timers put out (A open at the start of each 1/60 s PWM period, B at
+    /// its end, DESIGN §5). From now on the internal gait and its dead man are bypassed — the
+    /// caller is the robot's firmware and owns both — until the next [`Sim::set_command`].
+    pub fn set_valve_duties(&mut self, duties: &[(f32, f32)]) -> Result<(), SimError> {
+        if duties.len() != self.n {
+            return Err(SimError::ModuleMismatch {
+                got: duties.len(),
+                have: self.n,
+            });
+        }
+        let mut d = [(0.0, 0.0); MAX_MODULES];
+        for (module, (o, &(a, b))) in d.iter_mut().zip(duties).enumerate() {
+            for value in [a, b] {
+                if !(value.is_finite() && (0.0..=1.0).contains(&value)) {
+                    return Err(SimError::Duty { module, value });
+                }
+            }
+            *o = (a, b);
+        }
+        self.external = Some(d);
         Ok(())
     }
 
@@ -432,6 +461,10 @@ impl Sim {
     }
 
     fn step_gait(&mut self, dt: f64) {
+        if let Some(duties) = self.external {
+            self.step_external(&duties);
+            return;
+        }
         let alive = self.t - self.last_cmd <= self.params.safety.deadman_s;
         match self.gait {
             Some(g) if alive && g.params().enabled => {
@@ -453,6 +486,35 @@ impl Sim {
                 };
             }
         }
+    }
+
+    /// Valve states from externally set duties, with the gait's PWM convention.
+    fn step_external(&mut self, duties: &[(f32, f32); MAX_MODULES]) {
+        let period = f64::from(srs_control::MAX_PWM_PERIOD_S);
+        let x = self.t / period;
+        let frac = (x - x.floor()).clamp(0.0, 1.0 - f64::EPSILON);
+        let mut out = GaitOutput {
+            modules: self.n,
+            ..GaitOutput::default()
+        };
+        for (d, &(a, b)) in out.drive.iter_mut().zip(duties).take(self.n) {
+            d.half = if b > a {
+                Half::Negative
+            } else {
+                Half::Positive
+            };
+            d.duty_a = a;
+            d.duty_b = b;
+            d.valves = ChamberValves {
+                a: frac < f64::from(a),
+                b: frac >= 1.0 - f64::from(b),
+            };
+        }
+        if out.drives().iter().any(|d| d.valves.a || d.valves.b) {
+            self.supply_start.get_or_insert(self.t);
+        }
+        self.running = false;
+        self.out = out;
     }
 
     fn step_actuators(&mut self, dt: f64) {
@@ -779,8 +841,9 @@ impl Sim {
     }
 
     /// True when no valid enabled command arrived within the dead-man time.
+    /// Always false while the valves are driven from outside ([`Sim::set_valve_duties`]).
     pub fn deadman_tripped(&self) -> bool {
-        self.t - self.last_cmd > self.params.safety.deadman_s
+        self.external.is_none() && self.t - self.last_cmd > self.params.safety.deadman_s
     }
 
     /// Fabrication factors (A, B) of module `i`, `None` past the last module.
