@@ -164,6 +164,15 @@ impl<I2C: I2c> Master<I2C> {
         self.i2c
     }
 
+    /// The bus (a host shim hosting emulated modules on it).
+    pub fn bus(&self) -> &I2C {
+        &self.i2c
+    }
+
+    pub fn bus_mut(&mut self) -> &mut I2C {
+        &mut self.i2c
+    }
+
     pub fn config(&self) -> &MasterConfig {
         &self.cfg
     }

@@ -307,6 +307,11 @@ impl<PA: SetDutyCycle, PB: SetDutyCycle> Module<PA, PB> {
         (self.pwm_a, self.pwm_b)
     }
 
+    /// The valve channels (a host shim reads what the timers put out).
+    pub fn pwm(&self) -> (&PA, &PB) {
+        (&self.pwm_a, &self.pwm_b)
+    }
+
     pub fn registers(&self) -> &RegisterFile {
         &self.regs
     }
