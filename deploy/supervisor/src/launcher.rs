@@ -26,7 +26,8 @@ pub struct LauncherOptions {
     pub bin_dirs: Vec<PathBuf>,
     /// Time a role has to exit after SIGTERM before it is killed.
     pub stop_timeout: Duration,
-    /// `{name}` in role arguments is replaced by the value (besides `{pipeline_dir}`).
+    /// `{name}` in role arguments is replaced by the value (besides `{pipeline_dir}` and
+    /// `{prefix}`, the iceoryx2 prefix, for paths that must not clash between pipelines).
     pub vars: Vec<(String, String)>,
     /// Extra environment of every role (e.g. a quieter RUST_LOG for an embedded pipeline).
     pub env: Vec<(String, String)>,
@@ -183,7 +184,9 @@ impl Launcher {
         let base = self.pipeline.base_dir.display().to_string();
         cmd.args(common.to_args())
             .args(role.spec.args.iter().map(|a| {
-                let mut a = a.replace("{pipeline_dir}", &base);
+                let mut a = a
+                    .replace("{pipeline_dir}", &base)
+                    .replace("{prefix}", &self.options.common.prefix);
                 for (k, v) in &self.options.vars {
                     a = a.replace(&format!("{{{k}}}"), v);
                 }

@@ -6,7 +6,7 @@
 //! name = "link"            # the role served (unique)
 //! implementation = "sim"   # what serves it (defaults to the binary name)
 //! binary = "srs-sim"       # next to `srs`, on PATH, or a path relative to this file
-//! args = ["--speed", "1"]  # `{pipeline_dir}` stands for this file's directory
+//! args = ["--speed", "1"]  # `{pipeline_dir}`: this file's directory; `{prefix}`: the iceoryx2 prefix
 //! depends_on = []          # roles that must be ready first
 //! restart = "permanent"    # permanent | transient | temporary
 //! ```

@@ -2,10 +2,16 @@
 //! dynamics in real time or faster, honours gait commands exactly as the robot would (the
 //! robot's dead man included), and publishes what the robot and the motion-capture system would:
 //! telemetry at 60 Hz and marker frames at 120 Hz, plus the scenario's world.
+//!
+//! With `--fil-link PATH` it is the robot instead (firmware in the loop, `fil_link.rs`): the
+//! master and module firmware run on the physics and the master's UART is a pseudo-terminal at
+//! PATH, for `srs-radio --port PATH`; only motion capture and the world are published here.
+
+mod fil_link;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use srs_msgs::{Circle, GaitCommand, MocapFrame, Telemetry, World, WorldSpec};
+use srs_msgs::{GaitCommand, MocapFrame, Telemetry, World, WorldSpec};
 use srs_runtime::{CommonArgs, Flow, Pub, Shell, Sub, init_tracing, now_ns};
 use srs_scenario::Scenario;
 use srs_sim::robot::{apply_command, mocap, telemetry};
@@ -39,6 +45,8 @@ struct Args {
     /// Integration step, s (at most 1 ms).
     #[arg(long, default_value_t = 0.001)]
     dt: f64,
+    #[command(flatten)]
+    fil: fil_link::FilArgs,
 }
 
 fn parse_snakes(spec: &str) -> Result<Vec<u16>> {
@@ -62,6 +70,16 @@ fn parse_snakes(spec: &str) -> Result<Vec<u16>> {
     } else {
         Ok(vec![spec.trim().parse().with_context(bad)?])
     }
+}
+
+/// Publishes the world once; the port is kept so late subscribers get it from the history.
+fn publish_world(shell: &Shell, snake: u16, w: WorldSpec) -> Result<Pub<World>> {
+    let mut wp = shell.publisher_for::<World>(snake)?;
+    wp.send(World {
+        world: w,
+        ..Default::default()
+    })?;
+    Ok(wp)
 }
 
 struct Snake {
@@ -108,43 +126,53 @@ fn main() -> Result<()> {
         Some(s) => parse_snakes(s)?,
         None => vec![args.common.snake],
     };
+    let world = scenario
+        .as_ref()
+        .map(Scenario::world)
+        .transpose()?
+        .flatten();
+    let start_pose = scenario
+        .as_ref()
+        .and_then(|s| s.start.as_ref())
+        .map(|p| Pose {
+            x: p.x,
+            y: p.y,
+            theta: p.theta,
+        });
+    if let Some(link) = &args.fil.fil_link {
+        if snakes.len() != 1 {
+            bail!(
+                "--fil-link hosts the firmware of one robot; --snakes names {}",
+                snakes.len()
+            );
+        }
+        if args.speed != 1.0 {
+            bail!(
+                "--speed {}: firmware in the loop runs in real time (the radio service at the \
+                 other end of the line keeps wall-clock time)",
+                args.speed
+            );
+        }
+        let mut sim = Sim::new(params, seed)?;
+        if let Some(p) = start_pose {
+            sim.set_pose(p)?;
+        }
+        return fil_link::run(&args.common, &args.fil, link, sim, world, args.dt);
+    }
     let tel_period = 1.0 / params.sensors.telemetry_rate_hz;
     let mocap_period = 1.0 / params.sensors.mocap_rate_hz;
 
     let mut shell = Shell::new("link", "sim", &args.common)?;
     shell.set_tick(Duration::from_millis(1));
-    let world = scenario.as_ref().and_then(|s| {
-        let a = s.arena.as_ref()?;
-        let obstacles: Vec<Circle> = s
-            .obstacle_list()
-            .iter()
-            .map(|o| Circle {
-                x: o.center[0],
-                y: o.center[1],
-                r: o.radius(),
-            })
-            .collect();
-        Some(WorldSpec::new(a.min, a.max, &obstacles))
-    });
-    let world = world.transpose()?;
     let mut worlds = Vec::new();
     let mut fleet = Vec::new();
     for (k, &id) in snakes.iter().enumerate() {
         let mut sim = Sim::new(params.clone(), seed.wrapping_add(k as u64))?;
-        if let Some(p) = scenario.as_ref().and_then(|s| s.start.as_ref()) {
-            sim.set_pose(Pose {
-                x: p.x,
-                y: p.y,
-                theta: p.theta,
-            })?;
+        if let Some(p) = start_pose {
+            sim.set_pose(p)?;
         }
         if let Some(w) = world {
-            let mut wp = shell.publisher_for::<World>(id)?;
-            wp.send(World {
-                world: w,
-                ..Default::default()
-            })?;
-            worlds.push(wp);
+            worlds.push(publish_world(&shell, id, w)?);
         }
         fleet.push(Snake {
             id,
