@@ -91,6 +91,8 @@ fn main() -> Result<()> {
     let mut buf = [0u8; 512];
     let mut frame = [0u8; 256];
     let mut down_since: Option<Instant> = port.is_none().then(Instant::now);
+    let mut reported = (*link.decoder_stats(), link.stats());
+    let mut next_report = Instant::now();
     shell.run(|ctx| {
         while let Some(c) = commands.recv()? {
             latest = Some(c);
@@ -120,9 +122,14 @@ fn main() -> Result<()> {
                             telemetry.send(t)?;
                         }
                     }
+                    // A signal (e.g. the SIGTERM that stops us) is no broken line.
                     Err(e)
-                        if e.kind() == std::io::ErrorKind::TimedOut
-                            || e.kind() == std::io::ErrorKind::WouldBlock =>
+                        if matches!(
+                            e.kind(),
+                            std::io::ErrorKind::TimedOut
+                                | std::io::ErrorKind::WouldBlock
+                                | std::io::ErrorKind::Interrupted
+                        ) =>
                     {
                         break;
                     }
@@ -159,6 +166,49 @@ fn main() -> Result<()> {
         {
             telemetry.send(link.link_down(snake))?;
             down_since = Some(ctx.now);
+        }
+        // Framing and link counters, checked once a second and logged when a frame was lost:
+        // what a burst of noise cost.
+        if ctx.now >= next_report {
+            next_report = ctx.now + Duration::from_secs(1);
+            let now = (*link.decoder_stats(), link.stats());
+            let errors = |(d, l): &(srs_wire::DecoderStats, srs_radio::LinkStats)| {
+                (
+                    d.dropped(),
+                    d.garbage_bytes,
+                    l.telemetry_lost,
+                    l.bad_payload,
+                )
+            };
+            if errors(&now) != errors(&reported) {
+                let (d, l) = &now;
+                tracing::info!(
+                    frames_ok = d.frames_ok,
+                    bad_checksum = d.bad_checksum,
+                    truncated = d.truncated,
+                    bad_escape = d.bad_escape,
+                    oversize = d.oversize,
+                    malformed = d.malformed,
+                    garbage_bytes = d.garbage_bytes,
+                    telemetry_ok = l.telemetry_ok,
+                    telemetry_lost = l.telemetry_lost,
+                    bad_payload = l.bad_payload,
+                    commands_sent = l.commands_sent,
+                    "link counters"
+                );
+                let dropped = d.dropped() + l.bad_payload;
+                if dropped > reported.0.dropped() + reported.1.bad_payload {
+                    ctx.report_error(&anyhow::anyhow!(
+                        "{dropped} telemetry frames dropped so far ({} bad checksum, {} truncated, \
+                         {} bad escape, {} bad payload)",
+                        d.bad_checksum,
+                        d.truncated,
+                        d.bad_escape,
+                        l.bad_payload
+                    ));
+                }
+            }
+            reported = now;
         }
         ctx.wake_at(next_cmd.min(ctx.now + Duration::from_millis(2)));
         Ok(Flow::Continue)
