@@ -185,6 +185,52 @@ pub fn nodes(live: &LiveArgs) -> Result<()> {
     Ok(())
 }
 
+/// A fault for the firmware-in-the-loop robot (`srs-sim --fil-link`).
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum FilFault {
+    /// Pull the robot's serial cable out, or plug it back in if it is out.
+    Cut,
+    /// A burst of line noise both ways (its size is the robot's --fil-noise-bytes).
+    Noise,
+}
+
+/// Sends the fault's signal to the robot of `live.snake`, found by its node name.
+pub fn fil(live: &LiveArgs, fault: FilFault) -> Result<()> {
+    let cfg = iox_config(&live.prefix)?;
+    let wanted = format!("robot.fil.{}", live.snake);
+    let mut pid = None;
+    Node::<ipc::Service>::list(&cfg, |s| {
+        if let NodeState::Alive(v) = &s
+            && let Some(d) = v.details()
+            && d.name().as_str() == wanted
+        {
+            pid = Some(d.process_id().value());
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| anyhow!("listing nodes: {e:?}"))?;
+    let Some(pid) = pid else {
+        bail!(
+            "no firmware-in-the-loop robot (node {wanted:?}) alive in prefix {:?}; start one with \
+             `srs up deploy/pipelines/radio-fil.toml`",
+            live.prefix
+        );
+    };
+    let signal = match fault {
+        FilFault::Cut => libc::SIGUSR1,
+        FilFault::Noise => libc::SIGUSR2,
+    };
+    // SAFETY: kill(2) with a pid read from a live node of this prefix.
+    if unsafe { libc::kill(pid as libc::pid_t, signal) } != 0 {
+        bail!(
+            "signalling the robot (pid {pid}): {}",
+            std::io::Error::last_os_error()
+        );
+    }
+    println!("{fault:?} sent to the robot, pid {pid}; its log tells what it did");
+    Ok(())
+}
+
 /// Flattens a JSON value into `key=value` pairs for the text form of `srs echo`.
 fn to_text(v: &Value, prefix: &str, out: &mut Vec<String>) {
     match v {

@@ -91,6 +91,13 @@ enum Cmd {
         #[command(flatten)]
         live: live::LiveArgs,
     },
+    /// Faults on the firmware-in-the-loop robot's serial line (pipeline radio-fil.toml).
+    Fil {
+        #[arg(value_enum)]
+        fault: live::FilFault,
+        #[command(flatten)]
+        live: live::LiveArgs,
+    },
 }
 
 /// A file of this checkout: relative to the working directory, else to `target/<profile>/srs`
@@ -152,6 +159,7 @@ fn main() -> Result<()> {
             live,
         } => live::hz(&live, &topic, duration, json),
         Cmd::Nodes { live } => live::nodes(&live),
+        Cmd::Fil { fault, live } => live::fil(&live, fault),
         Cmd::Sim(a) => sim_cmd::run(&a),
         Cmd::Study(s) => study_cmd::run(&s),
         Cmd::Plan(a) => plan_cmd::run(&a),
