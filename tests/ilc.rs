@@ -4,21 +4,6 @@
 use srs_e2e::*;
 use std::time::Duration;
 
-fn try_last(prefix: &str, topic: &str) -> Option<serde_json::Value> {
-    let out = run(
-        &mut srs(
-            prefix,
-            &["echo", topic, "--json", "-n", "1", "--timeout", "10"],
-        ),
-        Duration::from_secs(30),
-    );
-    json_lines(&out).pop()
-}
-
-fn last(prefix: &str, topic: &str) -> serde_json::Value {
-    try_last(prefix, topic).unwrap_or_else(|| panic!("no {topic} message"))
-}
-
 #[test]
 fn ilc_process_learns_and_the_snake_goes_straight() {
     let prefix = unique_prefix("ilc");

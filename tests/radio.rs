@@ -1,210 +1,205 @@
-//! The radio path without hardware: `srs-radio` on one end of a pseudo-terminal, the master
-//! firmware (over a fake I2C bus whose modules bend toward the driven chamber) on the other, and
-//! sensing + ILC in the pipeline. Commands reach the firmware, telemetry comes back with link
-//! quality, a burst of garbage costs frames but not the link, and cutting the line is reported.
+//! The radio path without hardware, as shipped: `srs up deploy/pipelines/radio-fil.toml` runs the
+//! robot's own master and module firmware on the simulated physics (firmware in the loop, its
+//! UART a pseudo-terminal paced at 115200 baud), and the real `srs-radio` talks XBee frames to
+//! it, with sensing and the ILC above. The snake moves and the ILC converges as on the direct
+//! simulator; a burst of line noise costs frames, not the link; pulling the cable vents the
+//! valves within 260 ms; plugging it back in resumes the gait.
 
-use embedded_hal::i2c::{ErrorKind, ErrorType, I2c, Operation};
 use srs_e2e::*;
-use srs_firmware_master::{Master, MasterConfig};
-use std::io::{Read, Write};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
-/// Four modules whose bending angle follows the net drive of their two chambers.
-#[derive(Default)]
-struct Modules {
-    duty: [(u16, u16); 4],
-    reg: u8,
+fn f(v: &serde_json::Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
 }
 
-impl ErrorType for Modules {
-    type Error = ErrorKind;
+/// The value of `key=` on a log line, as a number.
+fn field(line: &str, key: &str) -> Option<f64> {
+    let at = line.find(&format!(" {key}="))? + key.len() + 2;
+    let v: String = line[at..]
+        .chars()
+        .take_while(|c| c.is_ascii_digit() || *c == '.' || *c == '-')
+        .collect();
+    v.parse().ok()
 }
 
-impl I2c for Modules {
-    fn transaction(&mut self, address: u8, ops: &mut [Operation<'_>]) -> Result<(), ErrorKind> {
-        let m = usize::from(address.wrapping_sub(0x20)).min(3);
-        for op in ops {
-            match op {
-                Operation::Write(b) => {
-                    self.reg = b.first().copied().unwrap_or(0);
-                    if self.reg == 0x10 && b.len() >= 5 {
-                        self.duty[m] = (
-                            u16::from_le_bytes([b[1], b[2]]),
-                            u16::from_le_bytes([b[3], b[4]]),
-                        );
-                    }
-                }
-                Operation::Read(buf) => {
-                    let (a, b) = self.duty[m];
-                    let net = (f32::from(a) - f32::from(b)) / 10_000.0;
-                    let mrad = (700.0 * net) as i16;
-                    let bytes = [mrad.to_le_bytes(), 2048u16.to_le_bytes()].concat();
-                    for (d, s) in buf.iter_mut().zip(bytes) {
-                        *d = s;
-                    }
-                }
-            }
-        }
-        Ok(())
-    }
+fn log_lines(log: &Path, role: &str, message: &str) -> Vec<String> {
+    std::fs::read_to_string(log)
+        .unwrap_or_default()
+        .lines()
+        .filter(|l| l.trim_start().starts_with(&format!("{role} |")) && l.contains(message))
+        .map(str::to_owned)
+        .collect()
 }
 
-fn telemetry(prefix: &str, n: &str) -> Vec<serde_json::Value> {
-    json_lines(&run(
-        &mut srs(
-            prefix,
-            &["echo", "telemetry", "--json", "-n", n, "--timeout", "5"],
-        ),
-        Duration::from_secs(20),
-    ))
+/// Polls the log until a `role` line with `message` beyond the first `skip` appears.
+fn wait_log(log: &Path, role: &str, message: &str, skip: usize, secs: u64) -> String {
+    wait_for(Duration::from_secs(secs), || {
+        log_lines(log, role, message).into_iter().nth(skip)
+    })
+    .unwrap_or_else(|| {
+        panic!(
+            "no `{message}` from {role} in {secs} s; log:\n{}",
+            std::fs::read_to_string(log).unwrap_or_default()
+        )
+    })
 }
 
 #[test]
-fn radio_link_to_the_master_firmware_over_a_pty() {
-    let (mut robot_end, radio_end) = serialport::TTYPort::pair().expect("a pseudo-terminal pair");
-    let path = serialport::SerialPort::name(&radio_end).expect("pty name");
-    // The pipeline's processes must not inherit the pty (the master end held open in a child
-    // would hide the hang-up this test makes).
-    for fd in [
-        std::os::fd::AsRawFd::as_raw_fd(&robot_end),
-        std::os::fd::AsRawFd::as_raw_fd(&radio_end),
-    ] {
-        // SAFETY: setting a flag on descriptors this test owns.
-        unsafe { libc::fcntl(fd, libc::F_SETFD, libc::FD_CLOEXEC) };
-    }
+fn radio_and_firmware_in_the_loop_drive_the_snake() {
     let prefix = unique_prefix("radio");
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
-    let deploy = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../deploy")
+    let log = dir.join("pipeline.log");
+    let pipeline = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../deploy/pipelines/radio-fil.toml")
         .canonicalize()
         .unwrap();
-    let pipeline = dir.join("radio.toml");
-    std::fs::write(
-        &pipeline,
-        format!(
-            r#"
-name = "radio-e2e"
-[[role]]
-name = "link"
-implementation = "radio"
-binary = "srs-radio"
-args = ["--port", "{path}"]
-[[role]]
-name = "sensing"
-binary = "srs-sensing"
-depends_on = ["link"]
-[[role]]
-name = "controller"
-implementation = "ilc"
-binary = "srs-ilc"
-config = "{d}/config/ilc-straight.toml"
-depends_on = ["sensing"]
-"#,
-            d = deploy.display()
-        ),
-    )
-    .unwrap();
-    let mut launcher = launch(&pipeline, &prefix, &[]);
-    let mut master = Master::new(
-        Modules::default(),
-        MasterConfig {
-            modules: 4,
-            dest64: 0xFFFF,
-            module_watchdog_ms: 500,
-        },
+    let uart = std::path::PathBuf::from(format!("/tmp/{prefix}robot-uart"));
+    let mut launcher = launch_logged(&pipeline, &prefix, &[], &log);
+
+    // The ILC learns over the radio: ten periods of the 1 Hz gait after its start-up.
+    let cmd = wait_for(Duration::from_secs(90), || {
+        let c = try_last(&prefix, "command")?;
+        (c["iteration"].as_u64().unwrap_or(0) >= 10).then_some(c)
+    })
+    .expect("the ILC never reached 10 iterations over the radio path");
+    assert!(uart.exists(), "the robot's UART link {uart:?} is missing");
+    let duties: Vec<f64> = ["duty_pos", "duty_neg"]
+        .iter()
+        .flat_map(|k| cmd[k].as_array().unwrap().iter().map(f))
+        .collect();
+    assert!(
+        duties.iter().any(|d| *d < 0.99),
+        "the ILC never moved a duty off 1: {duties:?}"
     );
-    // The robot: read commands, tick the gait at 60 Hz, answer with telemetry, for `secs`.
-    let start = Instant::now();
-    let run_robot =
-        |master: &mut Master<Modules>, port: &mut serialport::TTYPort, secs: f64, garbage: bool| {
-            let until = Instant::now() + Duration::from_secs_f64(secs);
-            let mut buf = [0u8; 512];
-            let mut frame = [0u8; 256];
-            let mut next = Instant::now();
-            serialport::SerialPort::set_timeout(port, Duration::from_millis(2)).unwrap();
-            while Instant::now() < until {
-                if let Ok(n) = port.read(&mut buf) {
-                    master.on_radio_bytes(&buf[..n], start.elapsed().as_millis() as u32);
-                }
-                if Instant::now() >= next {
-                    next += Duration::from_micros(16_667);
-                    let now = start.elapsed().as_millis() as u32;
-                    master.tick(now);
-                    let n = master.telemetry_frame(&mut frame, now);
-                    if garbage {
-                        let junk: Vec<u8> = (0..40u32)
-                            .map(|i| (i.wrapping_mul(2_654_435_761) >> 11) as u8)
-                            .collect();
-                        let _ = port.write_all(&junk);
-                    }
-                    let _ = port.write_all(&frame[..n]);
-                }
-            }
-        };
-    // The pipeline starts; the robot answers from the first command on.
-    let t0 = Instant::now();
-    while master.cmd_seq() == 0 && t0.elapsed() < Duration::from_secs(30) {
-        run_robot(&mut master, &mut robot_end, 0.2, false);
+    // Converged: the measured amplitudes (telemetry from the firmware's modules, through the
+    // radio and sensing) are near the ILC's targets.
+    let state = last(&prefix, "state");
+    let mut worst: f64 = 0.0;
+    for (amp, want) in [
+        ("amp_pos_rad", "desired_pos_rad"),
+        ("amp_neg_rad", "desired_neg_rad"),
+    ] {
+        for (a, d) in state[amp]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(cmd[want].as_array().unwrap())
+        {
+            worst = worst.max((f(a) - f(d)).abs() / f(d));
+        }
     }
-    assert!(master.cmd_seq() > 0, "no command reached the firmware");
-    run_robot(&mut master, &mut robot_end, 2.0, false);
-    assert!(
-        !master.is_vented(),
-        "the firmware vented while commands flowed"
+    eprintln!(
+        "worst amplitude error after 10 ILC periods over the radio: {:.1}%",
+        worst * 100.0
     );
     assert!(
-        master.gait().is_some_and(|g| g.enabled),
-        "the ILC's gait is not running on the robot"
+        worst < 0.10,
+        "amplitude error {worst} after 10 periods: {state}"
     );
-    let before = master.cmd_seq();
-    // Telemetry reaches the pipeline with link quality, while the robot keeps running.
-    let handle = std::thread::scope(|s| {
-        let echo = s.spawn(|| telemetry(&prefix, "20"));
-        run_robot(&mut master, &mut robot_end, 3.0, false);
-        echo.join().unwrap()
+    // Straight, as on the direct simulator (open loop it veers about 0.24 rad/m).
+    let a = last(&prefix, "state");
+    std::thread::sleep(Duration::from_secs(8));
+    let b = last(&prefix, "state");
+    let (pa, pb) = (&a["pose"], &b["pose"]);
+    let dist = ((f(&pb[0]) - f(&pa[0])).powi(2) + (f(&pb[1]) - f(&pa[1])).powi(2)).sqrt();
+    let turn = (f(&pb[2]) - f(&pa[2]) + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+        - std::f64::consts::PI;
+    eprintln!(
+        "8 s over the radio: {dist:.3} m, heading drift {:.3} rad/m",
+        turn.abs() / dist
+    );
+    assert!(dist > 0.25, "moved only {dist} m in 8 s");
+    assert!(
+        turn.abs() / dist < 0.1,
+        "heading drift {} rad/m",
+        turn.abs() / dist
+    );
+    let tel = last(&prefix, "telemetry");
+    assert_eq!(tel["link_up"], true, "{tel}");
+    assert_eq!(tel["vented"], false, "{tel}");
+    assert!(f(&tel["rtt_ns"]) > 0.0, "round trip measured: {tel}");
+
+    // A burst of line noise both ways: frames are lost and counted, the link and gait are not.
+    let trips_before = log_lines(&log, "robot", "every chamber vented").len();
+    let radio_before = log_lines(&log, "link", "link counters").len();
+    let seq_before = f(&last(&prefix, "telemetry")["header"]["seq"]);
+    run(
+        &mut srs(&prefix, &["fil", "noise"]),
+        Duration::from_secs(10),
+    );
+    let robot = wait_log(&log, "robot", "robot framing after the noise burst", 0, 10);
+    let robot_dropped: f64 = ["bad_checksum", "truncated", "bad_escape"]
+        .iter()
+        .filter_map(|k| field(&robot, k))
+        .sum();
+    let radio = wait_log(&log, "link", "link counters", radio_before, 10);
+    let radio_dropped: f64 = [
+        "bad_checksum",
+        "truncated",
+        "bad_escape",
+        "oversize",
+        "malformed",
+    ]
+    .iter()
+    .filter_map(|k| field(&radio, k))
+    .sum();
+    eprintln!("noise burst: robot {robot}\nnoise burst: radio {radio}");
+    assert!(
+        robot_dropped + field(&robot, "garbage_bytes").unwrap_or(0.0) > 0.0,
+        "{robot}"
+    );
+    assert!(
+        radio_dropped + field(&radio, "garbage_bytes").unwrap_or(0.0) > 0.0,
+        "{radio}"
+    );
+    let tel = last(&prefix, "telemetry");
+    assert_eq!(tel["link_up"], true, "the link survived the burst: {tel}");
+    assert!(
+        f(&tel["header"]["seq"]) > seq_before + 30.0,
+        "telemetry kept coming: {tel}"
+    );
+    assert_eq!(
+        log_lines(&log, "robot", "every chamber vented").len(),
+        trips_before,
+        "the noise burst tripped the dead man"
+    );
+
+    // Pull the cable: the firmware's dead man vents every chamber within 260 ms.
+    run(&mut srs(&prefix, &["fil", "cut"]), Duration::from_secs(10));
+    let vent = wait_log(&log, "robot", "after_cut_ms=", 0, 5);
+    let after_cut = field(&vent, "after_cut_ms").unwrap();
+    let after_cmd = field(&vent, "after_last_command_ms").unwrap();
+    eprintln!(
+        "dead man: vented {after_cut:.0} ms after the cut, {after_cmd:.0} ms after the last command"
+    );
+    assert!(after_cut <= 260.0, "{vent}");
+    assert!((250.0..=260.0).contains(&after_cmd), "{vent}");
+    let down = wait_for(Duration::from_secs(5), || {
+        try_last(&prefix, "telemetry").filter(|t| t["link_up"] == false)
     });
-    assert!(handle.len() >= 10, "telemetry: {handle:?}");
-    let last = handle.last().unwrap();
-    assert_eq!(last["link_up"], true, "{last}");
-    assert_eq!(last["vented"], false, "{last}");
-    assert!(last["cmd_seq"].as_u64().unwrap() > 0, "{last}");
-    assert!(
-        last["rtt_ns"].as_u64().unwrap() > 0,
-        "round trip measured: {last}"
-    );
-    assert!(master.cmd_seq() > before, "commands kept coming");
-    // A burst of garbage before every frame: frames may be lost, the link is not.
-    let garbage_run = std::thread::scope(|s| {
-        let echo = s.spawn(|| telemetry(&prefix, "10"));
-        run_robot(&mut master, &mut robot_end, 3.0, true);
-        echo.join().unwrap()
+    assert!(down.is_some(), "the radio never reported the link down");
+
+    // Plug it back in: the radio reopens the port and the gait resumes.
+    let driven_before = log_lines(&log, "robot", "valves driven").len();
+    run(&mut srs(&prefix, &["fil", "cut"]), Duration::from_secs(10));
+    let t0 = Instant::now();
+    wait_log(&log, "robot", "valves driven", driven_before, 15);
+    let up = wait_for(Duration::from_secs(5), || {
+        try_last(&prefix, "telemetry").filter(|t| t["link_up"] == true && t["vented"] == false)
     });
-    assert!(
-        garbage_run.len() >= 5,
-        "telemetry through the garbage: {garbage_run:?}"
+    assert!(up.is_some(), "telemetry did not come back after the replug");
+    eprintln!(
+        "replug: gait running again {:.1} s after the plug",
+        t0.elapsed().as_secs_f64()
     );
-    assert!(
-        master.decoder_stats().dropped() == 0 || master.cmd_seq() > before,
-        "commands survived"
-    );
-    // Cut the line: the radio reports the link down.
-    drop(robot_end);
-    drop(radio_end);
-    let mut seen = Vec::new();
-    let down = wait_for(Duration::from_secs(10), || {
-        let t = telemetry(&prefix, "1").pop();
-        seen.push(t.clone());
-        t.filter(|t| t["link_up"] == false)
-    });
-    assert!(
-        down.is_some(),
-        "the radio never reported the link down: {seen:?}"
-    );
+
     let status = launcher
         .interrupt_and_wait(Duration::from_secs(15))
         .expect("launcher did not stop");
     assert!(status.success());
     assert!(leftover_files(&prefix).is_empty());
+    assert!(!uart.exists(), "the robot left its UART link behind");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -138,6 +138,17 @@ pub fn srs(prefix: &str, args: &[&str]) -> Command {
 
 /// `srs up PIPELINE --prefix PREFIX EXTRA…` with its output discarded, stopped and reaped on drop.
 pub fn launch(pipeline: &Path, prefix: &str, extra: &[&str]) -> Proc {
+    launch_with(pipeline, prefix, extra, Stdio::null(), Stdio::null())
+}
+
+/// [`launch`] with the pipeline's output (the launcher's and every role's log) in `log`.
+pub fn launch_logged(pipeline: &Path, prefix: &str, extra: &[&str], log: &Path) -> Proc {
+    let out = std::fs::File::create(log).expect("creating the pipeline log");
+    let err = out.try_clone().expect("duplicating the log handle");
+    launch_with(pipeline, prefix, extra, out.into(), err.into())
+}
+
+fn launch_with(pipeline: &Path, prefix: &str, extra: &[&str], out: Stdio, err: Stdio) -> Proc {
     Proc::spawn(
         "srs up",
         Command::new(bin("srs"))
@@ -145,9 +156,27 @@ pub fn launch(pipeline: &Path, prefix: &str, extra: &[&str]) -> Proc {
             .arg(pipeline)
             .args(["--prefix", prefix])
             .args(extra)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null()),
+            .env("RUST_LOG", "info")
+            .stdout(out)
+            .stderr(err),
     )
+}
+
+/// The next message of a topic of a running pipeline, as JSON (`None` after 10 s without one).
+pub fn try_last(prefix: &str, topic: &str) -> Option<serde_json::Value> {
+    let out = run(
+        &mut srs(
+            prefix,
+            &["echo", topic, "--json", "-n", "1", "--timeout", "10"],
+        ),
+        Duration::from_secs(30),
+    );
+    json_lines(&out).pop()
+}
+
+/// [`try_last`] that must succeed.
+pub fn last(prefix: &str, topic: &str) -> serde_json::Value {
+    try_last(prefix, topic).unwrap_or_else(|| panic!("no {topic} message"))
 }
 
 /// Lines of stdout parsed as JSON (non-JSON lines are skipped).
