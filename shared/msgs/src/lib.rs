@@ -9,10 +9,12 @@
 //! Units are SI everywhere (m, s, rad, Hz); angles lie in (−π, π]; poses are (x, y, θ) of the
 //! centroid in the world frame, θ counter-clockwise from +x.
 
+mod control;
 mod fixed;
 mod payloads;
 mod topic;
 
+pub use control::{CONTROL_SERVICE, ControlOp, ControlRequest, ControlResponse};
 pub use fixed::{FixedStr, FixedStrError};
 pub use payloads::*;
 pub use topic::{Qos, Topic, TopicError, TopicName};

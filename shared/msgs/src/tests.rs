@@ -4,7 +4,7 @@ use core::mem::{align_of, size_of};
 /// A layout change must come with a new type-name version: update both together.
 #[test]
 fn layouts_are_pinned() {
-    let cases: [(&str, usize, usize, &str); 10] = [
+    let cases: [(&str, usize, usize, &str); 12] = [
         (
             "Header",
             size_of::<Header>(),
@@ -65,8 +65,20 @@ fn layouts_are_pinned() {
             align_of::<Heartbeat>(),
             type_name_of::<Heartbeat>(),
         ),
+        (
+            "ControlRequest",
+            size_of::<ControlRequest>(),
+            align_of::<ControlRequest>(),
+            type_name_of::<ControlRequest>(),
+        ),
+        (
+            "ControlResponse",
+            size_of::<ControlResponse>(),
+            align_of::<ControlResponse>(),
+            type_name_of::<ControlResponse>(),
+        ),
     ];
-    let pinned: [(&str, usize, usize, &str); 10] = [
+    let pinned: [(&str, usize, usize, &str); 12] = [
         ("Header", 32, 8, "srs::Header/v1"),
         ("Telemetry", 224, 8, "srs::Telemetry/v1"),
         ("MocapFrame", 440, 8, "srs::MocapFrame/v1"),
@@ -77,6 +89,8 @@ fn layouts_are_pinned() {
         ("Steering", 64, 8, "srs::Steering/v1"),
         ("GaitCommand", 320, 8, "srs::GaitCommand/v1"),
         ("Heartbeat", 264, 8, "srs::Heartbeat/v1"),
+        ("ControlRequest", 72, 2, "srs::ControlRequest/v1"),
+        ("ControlResponse", 4010, 2, "srs::ControlResponse/v1"),
     ];
     assert_eq!(cases, pinned);
 }
