@@ -1,19 +1,29 @@
 //! Starts a pipeline's roles in dependency order under one iceoryx2 prefix, gates each start on
 //! the role's first ready heartbeat, forwards child logs with the role name, reaps and restarts
-//! children that exit, and on SIGINT/SIGTERM stops them in reverse order and removes what they
-//! left in shared memory.
+//! children that exit (policy, backoff, intensity limit → safe state), kills a ready role whose
+//! heartbeat falls silent, serves `srs ps|restart|stop|start|swap` over iceoryx2
+//! request-response, and on SIGINT/SIGTERM stops the roles in reverse order and removes what
+//! they left in shared memory (DESIGN §7).
 
-use crate::pipeline::{Pipeline, RoleSpec};
+use crate::pipeline::{Intensity, Pipeline, RoleSpec};
 use anyhow::{Context, Result, anyhow};
-use srs_runtime::msgs::{Heartbeat, RoleState};
-use srs_runtime::{CommonArgs, Flow, Shell, WaitMode, cleanup_dead_nodes, cleanup_prefix};
+use iceoryx2::active_request::ActiveRequest;
+use iceoryx2::port::server::Server;
+use iceoryx2::prelude::*;
+use serde_json::json;
+use srs_runtime::msgs::{
+    CONTROL_SERVICE, ControlOp, ControlRequest, ControlResponse, Heartbeat, RoleState,
+};
+use srs_runtime::{CommonArgs, Ctx, Flow, Shell, WaitMode, cleanup_dead_nodes, cleanup_prefix};
 use std::io::{BufRead, BufReader, Read};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-const BACKOFF_MIN: Duration = Duration::from_millis(100);
+/// The first restart after a healthy run is immediate; each further one waits twice as long
+/// (from this step), up to the cap.
+const BACKOFF_STEP: Duration = Duration::from_millis(100);
 const BACKOFF_MAX: Duration = Duration::from_secs(5);
 /// A role that ran this long without exiting starts its next restart from the minimum backoff.
 const HEALTHY_AFTER: Duration = Duration::from_secs(10);
@@ -46,22 +56,80 @@ impl StopHandle {
     }
 }
 
+type Request = ActiveRequest<ipc::Service, ControlRequest, (), ControlResponse, ()>;
+
+/// One process serving a role.
 struct Running {
     child: Child,
     pid: u32,
+    implementation: String,
     started: Instant,
     ready: bool,
+    last_heartbeat: Instant,
+    state: Option<RoleState>,
+    errors: u64,
+    last_error: String,
+    /// msgs in/out at the last rate sample, and the rates then [Hz].
+    rate_at: Instant,
+    counts: (u64, u64),
+    hz: (f64, f64),
+}
+
+impl Running {
+    fn heartbeat(&mut self, hb: &Heartbeat, now: Instant) {
+        self.last_heartbeat = now;
+        self.state = hb.state();
+        self.errors = hb.errors;
+        self.last_error = hb.last_error.as_str().to_owned();
+        let dt = now.duration_since(self.rate_at).as_secs_f64();
+        if dt >= 1.0 {
+            self.hz = (
+                hb.msgs_in.saturating_sub(self.counts.0) as f64 / dt,
+                hb.msgs_out.saturating_sub(self.counts.1) as f64 / dt,
+            );
+            self.counts = (hb.msgs_in, hb.msgs_out);
+            self.rate_at = now;
+        }
+    }
+}
+
+/// Why a role is not running.
+#[derive(Debug, Clone, PartialEq)]
+enum Hold {
+    /// `srs stop`, until `srs start`.
+    Stopped,
+    /// Stopped by the safe state.
+    Safe,
+    /// Given up: too many restarts (the reason).
+    Failed(String),
 }
 
 struct RoleRun {
     spec: RoleSpec,
     binary: PathBuf,
     running: Option<Running>,
+    /// A swap in progress: the new implementation, started; it replaces `running` once ready.
+    incoming: Option<(RoleSpec, PathBuf, Running)>,
     /// When the role may be started (again); `None` while running or finished for good.
     start_at: Option<Instant>,
     backoff: Duration,
     restarts: u32,
     finished: bool,
+    hold: Option<Hold>,
+    /// The exit in progress was asked for (restart, stop, safe state): no backoff, not counted.
+    manual_exit: bool,
+    intensity: Intensity,
+    /// When the last process exited (for the restart time), and that time once measured.
+    exited_at: Option<Instant>,
+    last_restart_ms: Option<f64>,
+}
+
+/// A swap waiting for its new implementation to become ready.
+struct PendingSwap {
+    role: usize,
+    request: Request,
+    old: String,
+    since: Instant,
 }
 
 /// Runs one pipeline until a termination signal.
@@ -70,6 +138,11 @@ pub struct Launcher {
     options: LauncherOptions,
     roles: Vec<RoleRun>,
     order: Vec<usize>,
+    /// Processes on their way out (swapped out): reaped without a restart.
+    retiring: Vec<(String, Running, Instant)>,
+    /// Why the pipeline is in the safe state.
+    safe: Option<String>,
+    epoch: Instant,
 }
 
 impl Launcher {
@@ -83,10 +156,16 @@ impl Launcher {
                     binary: resolve_binary(spec, &pipeline.base_dir, &options.bin_dirs)?,
                     spec: spec.clone(),
                     running: None,
+                    incoming: None,
                     start_at: None,
-                    backoff: BACKOFF_MIN,
+                    backoff: Duration::ZERO,
                     restarts: 0,
                     finished: false,
+                    hold: None,
+                    manual_exit: false,
+                    intensity: Intensity::default(),
+                    exited_at: None,
+                    last_restart_ms: None,
                 })
             })
             .collect::<Result<Vec<_>>>()?;
@@ -95,6 +174,9 @@ impl Launcher {
             options,
             roles,
             order,
+            retiring: Vec::new(),
+            safe: None,
+            epoch: Instant::now(),
         })
     }
 
@@ -112,18 +194,28 @@ impl Launcher {
         let mut shell = Shell::new("supervisor", "launcher", &own)?;
         shell.set_tick(Duration::from_millis(20));
         let mut heartbeats = shell.subscriber::<Heartbeat>()?;
+        let control = control_server(&shell)?;
         tracing::info!(pipeline = %self.pipeline.name, prefix = %own.prefix,
             roles = self.roles.len(), "starting pipeline");
         // Index into `order` of the next role to start for the first time.
         let mut next_first = 0usize;
-        let result = shell.run(|_ctx| {
+        let mut next_cleanup = Instant::now();
+        // Here, not in `self`: a pending request is tied to this thread's node.
+        let mut swaps: Vec<PendingSwap> = Vec::new();
+        let result = shell.run(|ctx| {
             if stop.requested() {
                 return Ok(Flow::Stop);
             }
             while let Some(hb) = heartbeats.recv()? {
                 self.on_heartbeat(&hb);
             }
-            self.reap_and_schedule();
+            while let Some(req) = control
+                .receive()
+                .map_err(|e| anyhow!("receiving a control request: {e:?}"))?
+            {
+                self.on_request(req, ctx, &mut swaps);
+            }
+            self.reap_and_schedule(ctx);
             // Start roles in order, one at a time, each once its predecessors are ready.
             if next_first < self.order.len() {
                 let i = self.order[next_first];
@@ -132,7 +224,10 @@ impl Launcher {
                         .iter()
                         .any(|r| &r.spec.name == d && r.running.as_ref().is_some_and(|c| c.ready))
                 });
-                if deps_ready && self.roles[i].running.is_none() && !self.roles[i].finished {
+                let role = &self.roles[i];
+                if role.running.is_some() || role.finished || role.hold.is_some() {
+                    next_first += 1;
+                } else if deps_ready {
                     self.start(i)?;
                     next_first += 1;
                 }
@@ -144,11 +239,19 @@ impl Launcher {
                     self.start(i)?;
                 }
             }
-            self.check_ready_timeouts();
+            self.check_timeouts();
+            self.finish_swaps(&mut swaps);
+            if now >= next_cleanup {
+                // Nodes of processes that died without the launcher seeing it (a role's own
+                // children, a tool killed mid-call) are removed too.
+                next_cleanup = now + Duration::from_secs(2);
+                cleanup_dead_nodes(&self.options.common.prefix);
+            }
             Ok(Flow::Continue)
         });
         // The ports hold the supervisor's node: release them before looking for leftovers.
         drop(heartbeats);
+        drop(control);
         let restarts = self.roles.iter().map(|r| r.restarts).sum();
         self.stop_all();
         cleanup_prefix(&self.options.common.prefix);
@@ -156,6 +259,7 @@ impl Launcher {
     }
 
     fn on_heartbeat(&mut self, hb: &Heartbeat) {
+        let now = Instant::now();
         let Some(role) = self
             .roles
             .iter_mut()
@@ -163,27 +267,33 @@ impl Launcher {
         else {
             return;
         };
-        let Some(run) = role.running.as_mut() else {
-            return;
+        let run = match (&mut role.running, &mut role.incoming) {
+            (Some(r), _) if r.pid == hb.pid => r,
+            (_, Some((_, _, r))) if r.pid == hb.pid => r,
+            _ => return,
         };
-        if hb.pid == run.pid && !run.ready && hb.state() == Some(RoleState::Ready) {
+        run.heartbeat(hb, now);
+        if !run.ready && hb.state() == Some(RoleState::Ready) {
             run.ready = true;
-            tracing::info!(role = %role.spec.name, implementation = role.spec.implementation(),
-                pid = run.pid, after_s = run.started.elapsed().as_secs_f64(), "role ready");
+            let since_exit = role.exited_at.take().map(|t| now.duration_since(t));
+            if let Some(d) = since_exit {
+                role.last_restart_ms = Some(d.as_secs_f64() * 1e3);
+            }
+            tracing::info!(role = %role.spec.name, implementation = %run.implementation,
+                pid = run.pid, after_s = run.started.elapsed().as_secs_f64(),
+                restart_ms = since_exit.map(|d| d.as_secs_f64() * 1e3), "role ready");
         }
     }
 
-    fn start(&mut self, i: usize) -> Result<()> {
-        let role = &mut self.roles[i];
-        role.start_at = None;
-        let mut cmd = Command::new(&role.binary);
+    fn spawn(&self, name: &str, spec: &RoleSpec, binary: &Path) -> Result<Running> {
+        let mut cmd = Command::new(binary);
         let common = CommonArgs {
             config: None,
             ..self.options.common.clone()
         };
         let base = self.pipeline.base_dir.display().to_string();
         cmd.args(common.to_args())
-            .args(role.spec.args.iter().map(|a| {
+            .args(spec.args.iter().map(|a| {
                 let mut a = a
                     .replace("{pipeline_dir}", &base)
                     .replace("{prefix}", &self.options.common.prefix);
@@ -193,11 +303,11 @@ impl Launcher {
                 a
             }))
             .envs(self.options.env.iter().map(|(k, v)| (k, v)))
-            .env("SRS_ROLE", &role.spec.name)
+            .env("SRS_ROLE", name)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
-        if let Some(cfg) = &role.spec.config {
+        if let Some(cfg) = &spec.config {
             cmd.arg("--config").arg(self.pipeline.base_dir.join(cfg));
         }
         // SAFETY: only async-signal-safe calls between fork and exec.
@@ -210,31 +320,56 @@ impl Launcher {
                 Ok(())
             });
         }
-        let mut child = cmd.spawn().with_context(|| {
-            format!(
-                "starting role {} ({})",
-                role.spec.name,
-                role.binary.display()
-            )
-        })?;
+        let mut child = cmd
+            .spawn()
+            .with_context(|| format!("starting role {name} ({})", binary.display()))?;
         let pid = child.id();
-        forward(&role.spec.name, child.stdout.take());
-        forward(&role.spec.name, child.stderr.take());
-        tracing::info!(role = %role.spec.name, binary = %role.binary.display(), pid, "role started");
-        role.running = Some(Running {
+        forward(name, child.stdout.take());
+        forward(name, child.stderr.take());
+        tracing::info!(role = %name, implementation = spec.implementation(),
+            binary = %binary.display(), pid, "role started");
+        let now = Instant::now();
+        Ok(Running {
             child,
             pid,
-            started: Instant::now(),
+            implementation: spec.implementation().to_owned(),
+            started: now,
             ready: false,
-        });
+            last_heartbeat: now,
+            state: None,
+            errors: 0,
+            last_error: String::new(),
+            rate_at: now,
+            counts: (0, 0),
+            hz: (0.0, 0.0),
+        })
+    }
+
+    fn start(&mut self, i: usize) -> Result<()> {
+        self.roles[i].start_at = None;
+        let role = &self.roles[i];
+        let run = self.spawn(&role.spec.name, &role.spec, &role.binary)?;
+        self.roles[i].running = Some(run);
         Ok(())
     }
 
     /// Reaps exited children (waitpid: a zombie keeps its node lock and never looks dead),
-    /// cleans their iceoryx2 resources, and schedules restarts by policy with backoff.
-    fn reap_and_schedule(&mut self) {
+    /// cleans their iceoryx2 resources, and schedules restarts by policy with backoff; a role
+    /// restarted more often than the intensity limit allows is given up: safe state.
+    fn reap_and_schedule(&mut self, ctx: &mut Ctx<'_>) {
         let mut any_exited = false;
-        for role in &mut self.roles {
+        let sup = self.pipeline.supervision.clone();
+        let t = self.epoch.elapsed().as_secs_f64();
+        let mut give_up = Vec::new();
+        for (i, role) in self.roles.iter_mut().enumerate() {
+            if let Some((_, _, run)) = role.incoming.as_mut()
+                && let Ok(Some(status)) = run.child.try_wait()
+            {
+                any_exited = true;
+                tracing::warn!(role = %role.spec.name, implementation = %run.implementation,
+                    status = %describe(status), "swap: the new implementation exited");
+                role.incoming = None;
+            }
             let Some(run) = role.running.as_mut() else {
                 continue;
             };
@@ -249,68 +384,409 @@ impl Launcher {
             any_exited = true;
             let uptime = run.started.elapsed();
             role.running = None;
+            role.exited_at = Some(Instant::now());
+            if std::mem::take(&mut role.manual_exit) {
+                if role.hold.is_some() {
+                    // A start after a stop is no restart to time.
+                    role.exited_at = None;
+                }
+                if role.hold.is_none() {
+                    role.start_at = Some(Instant::now());
+                    tracing::info!(role = %role.spec.name, "role stopped on request; starting it again");
+                } else {
+                    tracing::info!(role = %role.spec.name, hold = ?role.hold, "role stopped on request");
+                }
+                continue;
+            }
             if uptime >= HEALTHY_AFTER {
-                role.backoff = BACKOFF_MIN;
+                role.backoff = Duration::ZERO;
             }
             let success = status.success();
-            if role.spec.restart.restarts(success) {
-                role.restarts += 1;
-                role.start_at = Some(Instant::now() + role.backoff);
-                tracing::warn!(role = %role.spec.name, status = %describe(status),
-                    uptime_s = uptime.as_secs_f64(), restart_in_ms = role.backoff.as_millis() as u64,
-                    restarts = role.restarts, "role exited; restarting");
-                role.backoff = (role.backoff * 2).min(BACKOFF_MAX);
-            } else {
+            if !role.spec.restart.restarts(success) {
                 role.finished = true;
                 tracing::warn!(role = %role.spec.name, status = %describe(status),
                     policy = ?role.spec.restart, "role exited; not restarted");
+                continue;
             }
+            if role.intensity.exceeded(t, sup.max_restarts, sup.within_s) {
+                give_up.push(i);
+                continue;
+            }
+            role.restarts += 1;
+            role.start_at = Some(Instant::now() + role.backoff);
+            tracing::warn!(role = %role.spec.name, status = %describe(status),
+                uptime_s = uptime.as_secs_f64(), restart_in_ms = role.backoff.as_millis() as u64,
+                restarts = role.restarts, "role exited; restarting");
+            role.backoff = (role.backoff * 2).clamp(BACKOFF_STEP, BACKOFF_MAX);
         }
-        if any_exited {
+        for i in give_up {
+            let reason = format!(
+                "role {} restarted more than {} times within {} s; given up",
+                self.roles[i].spec.name, sup.max_restarts, sup.within_s
+            );
+            self.roles[i].hold = Some(Hold::Failed(reason.clone()));
+            self.enter_safe_state(&reason, ctx);
+        }
+        let before = self.retiring.len();
+        self.retiring
+            .retain_mut(|(name, run, deadline)| match run.child.try_wait() {
+                Ok(Some(status)) => {
+                    tracing::info!(role = %name, implementation = %run.implementation,
+                    status = %describe(status), "swapped-out implementation stopped");
+                    false
+                }
+                _ if Instant::now() > *deadline => {
+                    tracing::warn!(role = %name, implementation = %run.implementation,
+                    "swapped-out implementation did not stop in time; killing it");
+                    let _ = run.child.kill();
+                    let _ = run.child.wait();
+                    false
+                }
+                _ => true,
+            });
+        if any_exited || self.retiring.len() != before {
             cleanup_dead_nodes(&self.options.common.prefix);
         }
     }
 
-    fn check_ready_timeouts(&mut self) {
+    /// Stops the roles that command the link (no command → the robot's dead man vents it),
+    /// reports, and holds them until `srs start`.
+    fn enter_safe_state(&mut self, reason: &str, ctx: &mut Ctx<'_>) {
+        tracing::error!(reason, safe_stop = ?self.pipeline.safe_stop(), "safe state");
+        ctx.report_error(&anyhow!("safe state: {reason}"));
+        ctx.set_state(RoleState::Degraded);
+        self.safe = Some(reason.to_owned());
+        for name in self.pipeline.safe_stop() {
+            if let Some(i) = self.index(&name) {
+                let role = &mut self.roles[i];
+                if role.hold.is_none() {
+                    role.hold = Some(Hold::Safe);
+                }
+                role.start_at = None;
+                if let Some(run) = &role.running {
+                    role.manual_exit = true;
+                    terminate(run.pid);
+                }
+            }
+        }
+    }
+
+    fn index(&self, name: &str) -> Option<usize> {
+        self.roles.iter().position(|r| r.spec.name == name)
+    }
+
+    /// Ready timeouts (of first starts and of swaps) and heartbeat silence of ready roles.
+    fn check_timeouts(&mut self) {
+        let silence = Duration::from_secs_f64(self.pipeline.supervision.heartbeat_timeout_s);
         for role in &mut self.roles {
             let timeout = Duration::from_secs_f64(role.spec.ready_timeout);
-            if let Some(run) = role.running.as_mut()
+            if let Some((_, _, run)) = role.incoming.as_mut()
                 && !run.ready
                 && run.started.elapsed() > timeout
             {
+                tracing::error!(role = %role.spec.name, implementation = %run.implementation,
+                    "swap: the new implementation never reported ready; killing it");
+                let _ = run.child.kill();
+            }
+            let Some(run) = role.running.as_mut() else {
+                continue;
+            };
+            if !run.ready && run.started.elapsed() > timeout {
                 tracing::error!(role = %role.spec.name, timeout_s = role.spec.ready_timeout,
                     "role never reported ready; killing it");
                 let _ = run.child.kill();
+            } else if run.ready && run.last_heartbeat.elapsed() > silence {
+                // Hung or stopped (SIGSTOP): it holds its node, so only silence tells.
+                tracing::error!(role = %role.spec.name, pid = run.pid,
+                    silent_ms = run.last_heartbeat.elapsed().as_millis() as u64,
+                    "role's heartbeat fell silent; killing it");
+                let _ = run.child.kill();
+                // Once: the next pass reaps it.
+                run.last_heartbeat = Instant::now();
             }
         }
+    }
+
+    /// A swap whose new implementation is ready retires the old one and answers the request.
+    fn finish_swaps(&mut self, swaps: &mut Vec<PendingSwap>) {
+        let mut k = 0;
+        while k < swaps.len() {
+            let sw = &swaps[k];
+            let role = &mut self.roles[sw.role];
+            let done = match &role.incoming {
+                Some((_, _, run)) if run.ready => true,
+                Some(_) => {
+                    k += 1;
+                    continue;
+                }
+                None => false,
+            };
+            let sw = swaps.remove(k);
+            let role = &mut self.roles[sw.role];
+            let response = if done {
+                let Some((spec, binary, run)) = role.incoming.take() else {
+                    continue;
+                };
+                let new_pid = run.pid;
+                if let Some(old) = role.running.replace(run) {
+                    terminate(old.pid);
+                    self.retiring.push((
+                        role.spec.name.clone(),
+                        old,
+                        Instant::now() + self.options.stop_timeout,
+                    ));
+                }
+                role.spec = spec;
+                role.binary = binary;
+                let text = format!(
+                    "{}: {} → {} (pid {new_pid}) in {:.0} ms",
+                    role.spec.name,
+                    sw.old,
+                    role.spec.implementation(),
+                    sw.since.elapsed().as_secs_f64() * 1e3
+                );
+                tracing::info!(swap = %text, "swapped");
+                ControlResponse::new(true, &text)
+            } else {
+                ControlResponse::new(
+                    false,
+                    &format!(
+                        "{}: the new implementation did not come up; {} keeps running (see the supervisor log)",
+                        role.spec.name, sw.old
+                    ),
+                )
+            };
+            respond(sw.request, response);
+        }
+    }
+
+    fn on_request(&mut self, req: Request, ctx: &mut Ctx<'_>, swaps: &mut Vec<PendingSwap>) {
+        let r = *req.payload();
+        let name = r.role.as_str().to_owned();
+        let op = ControlOp::from_u8(r.op);
+        let found = self.index(&name);
+        let response = match (op, found) {
+            (None, _) => ControlResponse::new(false, &format!("unknown control op {}", r.op)),
+            (Some(ControlOp::Ps), _) => ControlResponse::new(true, &self.ps().to_string()),
+            (Some(_), None) => ControlResponse::new(
+                false,
+                &format!(
+                    "unknown role {name:?}; the roles of pipeline {:?} are {}",
+                    self.pipeline.name,
+                    self.roles
+                        .iter()
+                        .map(|r| r.spec.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ),
+            (Some(op), Some(i)) => match self.control(op, i, r.implementation.as_str(), ctx) {
+                Ok(Some(text)) => ControlResponse::new(true, &text),
+                Ok(None) => {
+                    // A swap: answered once the new implementation is ready.
+                    swaps.push(PendingSwap {
+                        role: i,
+                        request: req,
+                        old: self.roles[i].spec.implementation().to_owned(),
+                        since: Instant::now(),
+                    });
+                    return;
+                }
+                Err(e) => ControlResponse::new(false, &format!("{e:#}")),
+            },
+        };
+        respond(req, response);
+    }
+
+    /// Carries out one control op; `Ok(None)`: a swap was started and answers later.
+    fn control(
+        &mut self,
+        op: ControlOp,
+        i: usize,
+        implementation: &str,
+        ctx: &mut Ctx<'_>,
+    ) -> Result<Option<String>> {
+        let safe_roles = self.pipeline.safe_stop();
+        let role = &mut self.roles[i];
+        let name = role.spec.name.clone();
+        match op {
+            ControlOp::Ps => unreachable!("answered before"),
+            ControlOp::Restart | ControlOp::Stop => {
+                let Some(run) = &role.running else {
+                    anyhow::bail!("{name} is not running ({})", status_word(role));
+                };
+                role.manual_exit = true;
+                role.start_at = None;
+                if op == ControlOp::Stop {
+                    role.hold = Some(Hold::Stopped);
+                }
+                terminate(run.pid);
+                Ok(Some(format!(
+                    "{name}: {} (pid {}) {}",
+                    run.implementation,
+                    run.pid,
+                    if op == ControlOp::Stop {
+                        "stopping; `srs start` starts it again"
+                    } else {
+                        "restarting"
+                    }
+                )))
+            }
+            ControlOp::Start => {
+                if role.running.is_some() {
+                    anyhow::bail!("{name} is already running");
+                }
+                role.hold = None;
+                role.finished = false;
+                role.intensity.clear();
+                role.start_at = Some(Instant::now());
+                let text = format!("{name}: starting {}", role.spec.implementation());
+                // The safe state ends once nothing is held by it or given up.
+                if self.safe.is_some()
+                    && self
+                        .roles
+                        .iter()
+                        .all(|r| matches!(r.hold, None | Some(Hold::Stopped)))
+                {
+                    self.safe = None;
+                    ctx.set_state(RoleState::Ready);
+                    tracing::info!("safe state cleared");
+                } else if self.safe.is_some() && safe_roles.contains(&name) {
+                    tracing::warn!(role = %name, "started while the pipeline is in the safe state");
+                }
+                Ok(Some(text))
+            }
+            ControlOp::Swap => {
+                let Some(spec) = role.spec.with_implementation(implementation) else {
+                    anyhow::bail!(
+                        "role {name} has no implementation {implementation:?}; it can run {}",
+                        role.spec.implementations().join(", ")
+                    );
+                };
+                if implementation == role.spec.implementation() {
+                    anyhow::bail!("{name} already runs {implementation}");
+                }
+                if role.incoming.is_some() {
+                    anyhow::bail!("{name}: a swap is already in progress");
+                }
+                let binary =
+                    resolve_binary(&spec, &self.pipeline.base_dir, &self.options.bin_dirs)?;
+                if self.roles[i].running.is_none() {
+                    // Nothing to hand over from: the new implementation just takes the place.
+                    let role = &mut self.roles[i];
+                    let old = role.spec.implementation().to_owned();
+                    role.spec = spec;
+                    role.binary = binary;
+                    return Ok(Some(format!(
+                        "{name}: {old} → {implementation} (not running; `srs start {name}` starts it)"
+                    )));
+                }
+                let run = self.spawn(&name, &spec, &binary)?;
+                self.roles[i].incoming = Some((spec, binary, run));
+                Ok(None)
+            }
+        }
+    }
+
+    /// The roles as `srs ps` shows them.
+    fn ps(&self) -> serde_json::Value {
+        let roles: Vec<_> = self
+            .order
+            .iter()
+            .map(|&i| {
+                let r = &self.roles[i];
+                let run = r.running.as_ref();
+                json!({
+                    "role": r.spec.name,
+                    "implementation": r.spec.implementation(),
+                    "implementations": r.spec.implementations(),
+                    "pid": run.map(|x| x.pid),
+                    "state": status_word(r),
+                    "uptime_s": run.map(|x| x.started.elapsed().as_secs_f64()),
+                    "restarts": r.restarts,
+                    "last_restart_ms": r.last_restart_ms,
+                    "msgs_in_hz": run.map(|x| x.hz.0),
+                    "msgs_out_hz": run.map(|x| x.hz.1),
+                    "errors": run.map(|x| x.errors),
+                    "last_error": run.map(|x| x.last_error.clone()),
+                    "swapping_to": r.incoming.as_ref().map(|(s, _, _)| s.implementation()),
+                })
+            })
+            .collect();
+        json!({"pipeline": self.pipeline.name, "safe_state": self.safe, "roles": roles})
     }
 
     fn stop_all(&mut self) {
         for &i in self.order.iter().rev() {
             let role = &mut self.roles[i];
             role.start_at = None;
-            let Some(mut run) = role.running.take() else {
-                continue;
-            };
-            // SAFETY: signalling our own child by pid; it has not been reaped yet.
-            unsafe { libc::kill(run.pid as i32, libc::SIGTERM) };
-            let deadline = Instant::now() + self.options.stop_timeout;
-            let status = loop {
-                match run.child.try_wait() {
-                    Ok(Some(s)) => break Some(s),
-                    Ok(None) if Instant::now() < deadline => {
-                        std::thread::sleep(Duration::from_millis(10))
+            let incoming = role.incoming.take().map(|(_, _, r)| r);
+            for mut run in role.running.take().into_iter().chain(incoming) {
+                terminate(run.pid);
+                let deadline = Instant::now() + self.options.stop_timeout;
+                let status = loop {
+                    match run.child.try_wait() {
+                        Ok(Some(s)) => break Some(s),
+                        Ok(None) if Instant::now() < deadline => {
+                            std::thread::sleep(Duration::from_millis(10))
+                        }
+                        _ => {
+                            tracing::warn!(role = %role.spec.name, "did not stop in time; killing it");
+                            let _ = run.child.kill();
+                            break run.child.wait().ok();
+                        }
                     }
-                    _ => {
-                        tracing::warn!(role = %role.spec.name, "did not stop in time; killing it");
-                        let _ = run.child.kill();
-                        break run.child.wait().ok();
-                    }
-                }
-            };
-            tracing::info!(role = %role.spec.name, status = %status.map(describe).unwrap_or_default(), "role stopped");
+                };
+                tracing::info!(role = %role.spec.name, status = %status.map(describe).unwrap_or_default(), "role stopped");
+            }
+        }
+        for (_, mut run, _) in self.retiring.drain(..) {
+            let _ = run.child.kill();
+            let _ = run.child.wait();
         }
     }
+}
+
+fn status_word(r: &RoleRun) -> String {
+    match (&r.hold, &r.running) {
+        (Some(Hold::Failed(_)), _) => "failed".into(),
+        (Some(Hold::Safe), None) => "held (safe state)".into(),
+        (Some(Hold::Stopped), None) => "stopped".into(),
+        (Some(_), Some(_)) => "stopping".into(),
+        (None, Some(run)) if !run.ready => "starting".into(),
+        (None, Some(run)) => run.state.map_or("running", |s| s.as_str()).into(),
+        (None, None) if r.finished => "exited".into(),
+        (None, None) => "waiting".into(),
+    }
+}
+
+fn terminate(pid: u32) {
+    // SAFETY: signalling our own child by pid; it has not been reaped yet.
+    unsafe { libc::kill(pid as i32, libc::SIGTERM) };
+}
+
+fn respond(req: Request, response: ControlResponse) {
+    if let Err(e) = req.send_copy(response) {
+        // The client gave up waiting; nothing else depends on the answer.
+        tracing::warn!(error = ?e, "control response not delivered");
+    }
+}
+
+fn control_server(
+    shell: &Shell,
+) -> Result<Server<ipc::Service, ControlRequest, (), ControlResponse, ()>> {
+    let name = ServiceName::new(CONTROL_SERVICE).map_err(|e| anyhow!("{e:?}"))?;
+    shell
+        .node()
+        .service_builder(&name)
+        .request_response::<ControlRequest, ControlResponse>()
+        .open_or_create()
+        .map_err(|e| anyhow!("{e:?}"))
+        .context("creating the control service (is another supervisor running in this prefix?)")?
+        .server_builder()
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))
+        .context("creating the control server")
 }
 
 fn describe(s: ExitStatus) -> String {

@@ -5,4 +5,6 @@ pub mod launcher;
 pub mod pipeline;
 
 pub use launcher::{Launcher, LauncherOptions, StopHandle};
-pub use pipeline::{Pipeline, PipelineError, RestartPolicy, RoleSpec};
+pub use pipeline::{
+    Alternative, Intensity, Pipeline, PipelineError, RestartPolicy, RoleSpec, Supervision,
+};

@@ -9,6 +9,14 @@
 //! args = ["--speed", "1"]  # `{pipeline_dir}`: this file's directory; `{prefix}`: the iceoryx2 prefix
 //! depends_on = []          # roles that must be ready first
 //! restart = "permanent"    # permanent | transient | temporary
+//! [role.alternatives.radio] # `srs swap link radio` runs this instead (binary, args, config)
+//! binary = "srs-radio"
+//!
+//! [supervision]            # all optional
+//! max_restarts = 5         # more restarts of one role than this …
+//! within_s = 30            # … within this many seconds: the role is given up, safe state
+//! heartbeat_timeout_s = 2  # a ready role silent this long (hung, SIGSTOPped) is killed
+//! safe_stop = ["controller"] # roles stopped in the safe state: no commands, the link vents
 //! ```
 
 use serde::Deserialize;
@@ -57,13 +65,105 @@ pub struct RoleSpec {
     /// Seconds to wait for the role's first ready heartbeat.
     #[serde(default = "default_ready_timeout")]
     pub ready_timeout: f64,
+    /// Other implementations of the role, by name, for `srs swap`.
+    #[serde(default)]
+    pub alternatives: BTreeMap<String, Alternative>,
 }
 
 fn default_ready_timeout() -> f64 {
     10.0
 }
 
+/// Another binary that serves the same role (speaks the same messages).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Alternative {
+    pub binary: String,
+    #[serde(default)]
+    pub args: Vec<String>,
+    #[serde(default)]
+    pub config: Option<PathBuf>,
+}
+
+/// Restart intensity, liveness and the safe state (Erlang/OTP's supervisor limits).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Supervision {
+    pub max_restarts: u32,
+    pub within_s: f64,
+    pub heartbeat_timeout_s: f64,
+    /// `None`: the `controller` role if there is one.
+    pub safe_stop: Option<Vec<String>>,
+}
+
+impl Default for Supervision {
+    fn default() -> Self {
+        Self {
+            max_restarts: 5,
+            within_s: 30.0,
+            heartbeat_timeout_s: 2.0,
+            safe_stop: None,
+        }
+    }
+}
+
+/// Restart times of one role inside the intensity window.
+#[derive(Debug, Clone, Default)]
+pub struct Intensity {
+    restarts: std::collections::VecDeque<f64>,
+}
+
+impl Intensity {
+    /// Records a restart at `t` seconds; true when it makes more than `max` within `within_s`.
+    pub fn exceeded(&mut self, t: f64, max: u32, within_s: f64) -> bool {
+        self.restarts.push_back(t);
+        while self.restarts.front().is_some_and(|&r| t - r > within_s) {
+            self.restarts.pop_front();
+        }
+        self.restarts.len() > max as usize
+    }
+
+    pub fn clear(&mut self) {
+        self.restarts.clear();
+    }
+}
+
 impl RoleSpec {
+    /// This role served by implementation `name`: the running one, or an alternative with its
+    /// binary, args and config (name, dependencies and policies stay).
+    pub fn with_implementation(&self, name: &str) -> Option<RoleSpec> {
+        if name == self.implementation() {
+            return Some(self.clone());
+        }
+        let alt = self.alternatives.get(name)?;
+        let mut alternatives = self.alternatives.clone();
+        alternatives.remove(name);
+        // The one swapped out stays available to swap back to.
+        alternatives.insert(
+            self.implementation().to_owned(),
+            Alternative {
+                binary: self.binary.clone(),
+                args: self.args.clone(),
+                config: self.config.clone(),
+            },
+        );
+        Some(RoleSpec {
+            implementation: Some(name.to_owned()),
+            binary: alt.binary.clone(),
+            args: alt.args.clone(),
+            config: alt.config.clone(),
+            alternatives,
+            ..self.clone()
+        })
+    }
+
+    /// Every implementation this role can run, the current one first.
+    pub fn implementations(&self) -> Vec<&str> {
+        std::iter::once(self.implementation())
+            .chain(self.alternatives.keys().map(String::as_str))
+            .collect()
+    }
+
     pub fn implementation(&self) -> &str {
         self.implementation.as_deref().unwrap_or_else(|| {
             Path::new(&self.binary)
@@ -80,6 +180,8 @@ pub struct Pipeline {
     pub name: String,
     #[serde(rename = "role", default)]
     pub roles: Vec<RoleSpec>,
+    #[serde(default)]
+    pub supervision: Supervision,
     /// Directory of the file, for relative paths.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -143,6 +245,17 @@ impl Pipeline {
         self.roles.iter().find(|r| r.name == name)
     }
 
+    /// The roles stopped in the safe state.
+    pub fn safe_stop(&self) -> Vec<String> {
+        match &self.supervision.safe_stop {
+            Some(v) => v.clone(),
+            None => self
+                .role("controller")
+                .map(|r| vec![r.name.clone()])
+                .unwrap_or_default(),
+        }
+    }
+
     /// Role indices in an order where every role comes after what it depends on; also checks
     /// names, binaries, timeouts and dependencies.
     pub fn start_order(&self) -> Result<Vec<usize>, PipelineError> {
@@ -182,7 +295,35 @@ impl Pipeline {
                 ));
             }
         }
+        let sup = &self.supervision;
+        for (field, v) in [
+            ("supervision.within_s", sup.within_s),
+            ("supervision.heartbeat_timeout_s", sup.heartbeat_timeout_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(self.invalid(
+                    field.into(),
+                    format!("must be a positive number of seconds, got {v}"),
+                ));
+            }
+        }
+        for r in sup.safe_stop.iter().flatten() {
+            if !index.contains_key(r.as_str()) {
+                return Err(self.invalid(
+                    "supervision.safe_stop".into(),
+                    format!("unknown role {r:?}"),
+                ));
+            }
+        }
         for (i, r) in self.roles.iter().enumerate() {
+            for (name, alt) in &r.alternatives {
+                if alt.binary.trim().is_empty() || name == r.implementation() {
+                    return Err(self.invalid(
+                        format!("role[{i}].alternatives.{name}"),
+                        "needs a binary and a name other than the role's implementation",
+                    ));
+                }
+            }
             for d in &r.depends_on {
                 if !index.contains_key(d.as_str()) {
                     return Err(self.invalid(
@@ -297,6 +438,49 @@ restart = "transient"
                 .to_string()
                 .contains("at least one")
         );
+    }
+
+    #[test]
+    fn alternatives_swap_both_ways() {
+        let text = OK.replace(
+            "depends_on = [\"link\"]",
+            "depends_on = [\"link\"]\nimplementation = \"echo\"\n[role.alternatives.pid]\nbinary = \"srs-pid\"\nconfig = \"pid.toml\"",
+        );
+        let p = Pipeline::parse(&text).unwrap();
+        let c = &p.roles[0];
+        assert_eq!(c.implementations(), ["echo", "pid"]);
+        let pid = c.with_implementation("pid").unwrap();
+        assert_eq!(
+            (pid.binary.as_str(), pid.implementation()),
+            ("srs-pid", "pid")
+        );
+        assert_eq!(pid.depends_on, ["link"]);
+        let back = pid.with_implementation("echo").unwrap();
+        assert_eq!(
+            (back.binary.as_str(), back.args.as_slice()),
+            ("srs-loadgen", &["echo".to_owned()][..])
+        );
+        assert!(c.with_implementation("nope").is_none());
+        assert_eq!(p.safe_stop(), ["controller"]);
+        let bad = format!("{OK}\n[supervision]\nsafe_stop = [\"ctrl\"]\n");
+        assert!(
+            Pipeline::parse(&bad)
+                .unwrap_err()
+                .to_string()
+                .contains("\"ctrl\"")
+        );
+    }
+
+    #[test]
+    fn intensity_counts_restarts_in_the_window() {
+        let mut i = Intensity::default();
+        // 3 allowed within 10 s: the 4th inside the window exceeds, spaced-out ones never do.
+        assert!(!i.exceeded(0.0, 3, 10.0));
+        assert!(!i.exceeded(1.0, 3, 10.0));
+        assert!(!i.exceeded(2.0, 3, 10.0));
+        assert!(i.exceeded(3.0, 3, 10.0));
+        let mut j = Intensity::default();
+        assert!((0..20).all(|k| !j.exceeded(f64::from(k) * 4.0, 3, 10.0)));
     }
 
     #[test]
