@@ -85,7 +85,7 @@ fn count_nodes(cfg: &Config) -> Result<NodeCount> {
 }
 
 /// A node for the CLI, after checking that something runs in the prefix at all.
-fn cli_node(live: &LiveArgs) -> Result<(Config, Node<ipc::Service>)> {
+pub fn cli_node(live: &LiveArgs) -> Result<(Config, Node<ipc::Service>)> {
     let cfg = iox_config(&live.prefix)?;
     if count_nodes(&cfg)?.alive == 0 {
         bail!(

@@ -2,6 +2,7 @@
 
 mod calib_use;
 mod calibrate_cmd;
+mod control_cmd;
 mod fig7_cmd;
 mod live;
 mod navigate_cmd;
@@ -13,6 +14,7 @@ mod study_cmd;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
+use srs_runtime::msgs::ControlOp;
 use srs_runtime::{CommonArgs, init_tracing};
 use srs_supervisor::{Launcher, LauncherOptions, Pipeline};
 use std::path::PathBuf;
@@ -91,6 +93,34 @@ enum Cmd {
         #[command(flatten)]
         live: live::LiveArgs,
     },
+    /// The roles of a running pipeline: implementation, pid, state, uptime, restarts, rates.
+    Ps(control_cmd::PsArgs),
+    /// Stop a role and start it again.
+    Restart {
+        role: String,
+        #[command(flatten)]
+        live: live::LiveArgs,
+    },
+    /// Stop a role and keep it stopped (until `srs start`).
+    Stop {
+        role: String,
+        #[command(flatten)]
+        live: live::LiveArgs,
+    },
+    /// Start a stopped (or given-up) role.
+    Start {
+        role: String,
+        #[command(flatten)]
+        live: live::LiveArgs,
+    },
+    /// Replace a role's implementation live (e.g. `srs swap controller pid`): the new one starts,
+    /// and once it is ready the old one stops.
+    Swap {
+        role: String,
+        implementation: String,
+        #[command(flatten)]
+        live: live::LiveArgs,
+    },
     /// Faults on the firmware-in-the-loop robot's serial line (pipeline radio-fil.toml).
     Fil {
         #[arg(value_enum)]
@@ -160,6 +190,15 @@ fn main() -> Result<()> {
         } => live::hz(&live, &topic, duration, json),
         Cmd::Nodes { live } => live::nodes(&live),
         Cmd::Fil { fault, live } => live::fil(&live, fault),
+        Cmd::Ps(a) => control_cmd::ps(&a),
+        Cmd::Restart { role, live } => control_cmd::act(&live, ControlOp::Restart, &role, ""),
+        Cmd::Stop { role, live } => control_cmd::act(&live, ControlOp::Stop, &role, ""),
+        Cmd::Start { role, live } => control_cmd::act(&live, ControlOp::Start, &role, ""),
+        Cmd::Swap {
+            role,
+            implementation,
+            live,
+        } => control_cmd::act(&live, ControlOp::Swap, &role, &implementation),
         Cmd::Sim(a) => sim_cmd::run(&a),
         Cmd::Study(s) => study_cmd::run(&s),
         Cmd::Plan(a) => plan_cmd::run(&a),
