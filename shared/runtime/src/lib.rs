@@ -13,12 +13,14 @@
 //! `cargo bench -p srs-runtime --bench hop` measures both.
 
 mod args;
+mod checkpoint;
 mod cleanup;
 mod clock;
 mod ports;
 mod shell;
 
 pub use args::{ClockMode, CommonArgs, LogFormat, WaitMode};
+pub use checkpoint::{Checkpoint, remove_checkpoints};
 pub use cleanup::{cleanup_dead_nodes, cleanup_prefix};
 pub use clock::now_ns;
 pub use ports::{Pub, Sub, SubStats, iox_config, open_pubsub};
