@@ -14,7 +14,9 @@ use serde_json::json;
 use srs_runtime::msgs::{
     CONTROL_SERVICE, ControlOp, ControlRequest, ControlResponse, Heartbeat, RoleState,
 };
-use srs_runtime::{CommonArgs, Ctx, Flow, Shell, WaitMode, cleanup_dead_nodes, cleanup_prefix};
+use srs_runtime::{
+    CommonArgs, Ctx, Flow, Shell, WaitMode, cleanup_dead_nodes, cleanup_prefix, remove_checkpoints,
+};
 use std::io::{BufRead, BufReader, Read};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -191,6 +193,8 @@ impl Launcher {
         // The supervisor listens with events whatever the roles use, so it never spins.
         let mut own = self.options.common.clone();
         own.wait = WaitMode::Event;
+        // Checkpoints of an earlier run in this prefix are not this run's.
+        remove_checkpoints(&own.prefix);
         let mut shell = Shell::new("supervisor", "launcher", &own)?;
         shell.set_tick(Duration::from_millis(20));
         let mut heartbeats = shell.subscriber::<Heartbeat>()?;
@@ -255,6 +259,7 @@ impl Launcher {
         let restarts = self.roles.iter().map(|r| r.restarts).sum();
         self.stop_all();
         cleanup_prefix(&self.options.common.prefix);
+        remove_checkpoints(&self.options.common.prefix);
         result.map(|()| restarts)
     }
 

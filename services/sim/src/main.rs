@@ -12,7 +12,7 @@ mod fil_link;
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use srs_msgs::{GaitCommand, MocapFrame, Telemetry, World, WorldSpec};
-use srs_runtime::{CommonArgs, Flow, Pub, Shell, Sub, init_tracing, now_ns};
+use srs_runtime::{Checkpoint, CommonArgs, Flow, Pub, Shell, Sub, init_tracing, now_ns};
 use srs_scenario::Scenario;
 use srs_sim::robot::{apply_command, mocap, telemetry};
 use srs_sim::{Pose, Sim, SimParams};
@@ -82,9 +82,20 @@ fn publish_world(shell: &Shell, snake: u16, w: WorldSpec) -> Result<Pub<World>> 
     Ok(wp)
 }
 
+/// What a restarted simulator needs to carry on: the pose and the clock.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct SimCheckpoint {
+    x: f64,
+    y: f64,
+    theta: f64,
+    stamp_ns: u64,
+}
+
 struct Snake {
     id: u16,
     sim: Sim,
+    checkpoint: Checkpoint,
+    next_checkpoint: f64,
     telemetry: Pub<Telemetry>,
     mocap: Pub<MocapFrame>,
     commands: Sub<GaitCommand>,
@@ -166,10 +177,34 @@ fn main() -> Result<()> {
     shell.set_tick(Duration::from_millis(1));
     let mut worlds = Vec::new();
     let mut fleet = Vec::new();
+    let mut resume_ns = 0u64;
     for (k, &id) in snakes.iter().enumerate() {
         let mut sim = Sim::new(params.clone(), seed.wrapping_add(k as u64))?;
         if let Some(p) = start_pose {
             sim.set_pose(p)?;
+        }
+        // Warm restart: a checkpoint of this run means the snake was already out there; put it
+        // back where it was (at rest) and carry the sim clock on from there, so nothing
+        // downstream sees time run backwards.
+        let checkpoint = Checkpoint::new(&args.common.prefix, "link-sim", id);
+        match checkpoint.load::<SimCheckpoint>() {
+            Ok(Some(c)) => {
+                sim.set_pose(Pose {
+                    x: c.x,
+                    y: c.y,
+                    theta: c.theta,
+                })?;
+                resume_ns = resume_ns.max(c.stamp_ns + 1_000_000);
+                tracing::info!(
+                    snake = id,
+                    x = c.x,
+                    y = c.y,
+                    theta = c.theta,
+                    "resumed from the checkpoint of the previous process"
+                );
+            }
+            Ok(None) => {}
+            Err(e) => tracing::warn!(error = %format!("{e:#}"), "starting fresh"),
         }
         if let Some(w) = world {
             worlds.push(publish_world(&shell, id, w)?);
@@ -177,6 +212,8 @@ fn main() -> Result<()> {
         fleet.push(Snake {
             id,
             sim,
+            checkpoint,
+            next_checkpoint: 0.0,
             telemetry: shell.publisher_for(id)?,
             mocap: shell.publisher_for(id)?,
             commands: shell.subscriber_for(id)?,
@@ -190,7 +227,7 @@ fn main() -> Result<()> {
     let dt = args.dt;
     let speed = args.speed;
     let realtime = speed == 1.0;
-    let epoch_ns = now_ns();
+    let epoch_ns = now_ns().max(resume_ns);
     let start = Instant::now();
     shell.run(|ctx| {
         let wall = start.elapsed().as_secs_f64();
@@ -225,6 +262,20 @@ fn main() -> Result<()> {
                     let mut m = mocap(&mut s.sim, s.id, s.mocap_frame)?;
                     m.capture_ns = stamp;
                     s.mocap.send_at(m, stamp)?;
+                }
+                if t + 1e-9 >= s.next_checkpoint {
+                    // 20 Hz of sim time: a restart puts the snake back within a few cm.
+                    s.next_checkpoint += 0.05;
+                    let p = s.sim.pose();
+                    let c = SimCheckpoint {
+                        x: p.x,
+                        y: p.y,
+                        theta: p.theta,
+                        stamp_ns: stamp,
+                    };
+                    if let Err(e) = s.checkpoint.save(&c) {
+                        ctx.report_error(&e);
+                    }
                 }
                 if t + 1e-9 >= s.next_telemetry {
                     s.next_telemetry += tel_period;
