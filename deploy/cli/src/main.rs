@@ -11,6 +11,7 @@ mod plan_cmd;
 mod plot;
 mod sim_cmd;
 mod study_cmd;
+mod systemd_cmd;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -128,6 +129,9 @@ enum Cmd {
         #[command(flatten)]
         live: live::LiveArgs,
     },
+    /// Run the pipeline under systemd instead: install one unit per role under srs.target.
+    #[command(subcommand)]
+    Systemd(systemd_cmd::SystemdCmd),
 }
 
 /// A file of this checkout: relative to the working directory, else to `target/<profile>/srs`
@@ -204,5 +208,6 @@ fn main() -> Result<()> {
         Cmd::Plan(a) => plan_cmd::run(&a),
         Cmd::Navigate(a) => navigate_cmd::run(&a),
         Cmd::Calibrate(a) => calibrate_cmd::run(&a),
+        Cmd::Systemd(c) => systemd_cmd::run(&c),
     }
 }
