@@ -2,6 +2,7 @@
 
 mod calib_use;
 mod calibrate_cmd;
+mod chaos_cmd;
 mod control_cmd;
 mod fig7_cmd;
 mod live;
@@ -82,6 +83,8 @@ enum Cmd {
     Sim(sim_cmd::SimArgs),
     /// Navigate a scenario in the simulator as real processes: plan, track, measure, draw.
     Navigate(navigate_cmd::NavArgs),
+    /// `srs navigate` while every role is SIGKILLed in turn and one SIGSTOPped: restart times.
+    Chaos(chaos_cmd::ChaosArgs),
     /// Measure the steering calibration (paper Table 3) on the simulator and write it for the planner.
     Calibrate(calibrate_cmd::CalArgs),
     /// Plan a path for a scenario and draw it (arena, obstacles, path, every bounding box).
@@ -207,6 +210,7 @@ fn main() -> Result<()> {
         Cmd::Study(s) => study_cmd::run(&s),
         Cmd::Plan(a) => plan_cmd::run(&a),
         Cmd::Navigate(a) => navigate_cmd::run(&a),
+        Cmd::Chaos(a) => chaos_cmd::run(&a),
         Cmd::Calibrate(a) => calibrate_cmd::run(&a),
         Cmd::Systemd(c) => systemd_cmd::run(&c),
     }

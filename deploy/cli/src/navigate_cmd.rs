@@ -5,6 +5,7 @@
 //! until the tracker is done (or fails, or time runs out), stops the pipeline, and writes the
 //! planned path with its boxes, the body outline over time, the bending angles and a summary.
 
+use crate::chaos_cmd::Monkey;
 use crate::plot::{Panel, Series, write_svg};
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -94,6 +95,20 @@ fn body_points(m: &MocapFrame) -> Vec<[f64; 2]> {
 }
 
 pub fn run(a: &NavArgs) -> Result<()> {
+    run_with(a, None).map(|_| ())
+}
+
+/// The output directory of a run.
+pub fn out_dir(a: &NavArgs) -> Result<PathBuf> {
+    let sc = Scenario::load(&a.scenario)
+        .with_context(|| format!("loading scenario {}", a.scenario.display()))?;
+    Ok(a.out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("out/navigate-{}", sc.name))))
+}
+
+/// One navigation run, with a chaos monkey sending faults while the path is followed.
+pub fn run_with(a: &NavArgs, monkey: Option<&mut Monkey>) -> Result<Summary> {
     let sc = Scenario::load(&a.scenario)
         .with_context(|| format!("loading scenario {}", a.scenario.display()))?;
     let setup = sc
@@ -103,10 +118,7 @@ pub fn run(a: &NavArgs) -> Result<()> {
     if !(a.speed.is_finite() && a.speed > 0.0 && a.speed <= 50.0) {
         bail!("--speed {}: must be in (0, 50]", a.speed);
     }
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("out/navigate-{}", sc.name)));
+    let out = out_dir(a)?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let scenario_abs = std::fs::canonicalize(&a.scenario)?;
     let tracker_cfg = out.join("tracker.toml");
@@ -166,7 +178,7 @@ pub fn run(a: &NavArgs) -> Result<()> {
     let launcher_stop = stop.clone();
     let pipeline_thread = std::thread::spawn(move || launcher.run_until(&launcher_stop));
     let request = srs_planner::msgs::request_from_scenario(&sc, 1)?;
-    let rec = watch(&common, request, a.timeout);
+    let rec = watch(&common, request, a.timeout, monkey);
     stop.stop();
     let restarts = pipeline_thread
         .join()
@@ -313,7 +325,7 @@ pub fn run(a: &NavArgs) -> Result<()> {
     )?;
     print_summary(&summary, &goal);
     println!("picture: {}", out.join("navigate.svg").display());
-    Ok(())
+    Ok(summary)
 }
 
 fn print_summary(s: &Summary, goal: &srs_scenario::Goal) {
@@ -355,7 +367,12 @@ fn print_summary(s: &Summary, goal: &srs_scenario::Goal) {
 }
 
 /// The navigation node: waits for the roles, requests the plan, records until the end.
-fn watch(common: &CommonArgs, request: PlanRequest, timeout: Option<f64>) -> Result<Record> {
+fn watch(
+    common: &CommonArgs,
+    request: PlanRequest,
+    timeout: Option<f64>,
+    mut monkey: Option<&mut Monkey>,
+) -> Result<Record> {
     let mut own = common.clone();
     own.clock = ClockMode::Monotonic;
     let mut shell = Shell::new("navigate", "cli", &own)?;
@@ -374,20 +391,40 @@ fn watch(common: &CommonArgs, request: PlanRequest, timeout: Option<f64>) -> Res
     let mut bar: Option<indicatif::ProgressBar> = None;
     let mut deadline: Option<f64> = None;
     let mut failure: Option<String> = None;
-    shell.run(|_ctx| {
+    shell.run(|ctx| {
+        let now = ctx.now;
         while let Some(h) = heartbeats.recv()? {
             if h.state() == Some(RoleState::Ready) {
                 ready.insert(h.role.as_str().to_owned());
             }
+            if let Some(m) = monkey.as_deref_mut() {
+                m.on_heartbeat(&h, now);
+            }
         }
+        let mut seen = |topic: &str, n: usize| {
+            if n > 0
+                && let Some(m) = monkey.as_deref_mut()
+            {
+                m.on_message(topic, now);
+            }
+        };
+        let n = rec.states.len();
         while let Some(s) = states.recv()? {
             rec.states.push(s);
         }
+        seen("state", rec.states.len() - n);
+        let n = rec.mocap.len();
         while let Some(m) = mocap.recv()? {
             rec.mocap.push(m);
         }
+        seen("mocap", rec.mocap.len() - n);
+        let n = rec.commands.len();
         while let Some(c) = commands.recv()? {
             rec.commands.push(c);
+        }
+        seen("command", rec.commands.len() - n);
+        if let Some(m) = monkey.as_deref_mut() {
+            m.tick(now, rec.tracking_from.is_some());
         }
         let now_sim = rec.states.last().map(|s| secs(s.header.stamp_ns));
         if !requested {
@@ -435,6 +472,9 @@ fn watch(common: &CommonArgs, request: PlanRequest, timeout: Option<f64>) -> Res
             }
         }
         while let Some(s) = steering.recv()? {
+            if let Some(m) = monkey.as_deref_mut() {
+                m.on_message("steering", now);
+            }
             let status = TrackStatus::from_u8(s.status);
             if rec.path.is_some() && s.request_id == request.request_id {
                 if status == TrackStatus::Tracking && rec.tracking_from.is_none() {
