@@ -206,6 +206,17 @@ impl Monkey {
     }
 }
 
+/// The role that publishes a topic of the navigation pipeline.
+fn producer_of(topic: &str) -> Option<&'static str> {
+    Some(match topic {
+        "mocap" => "link",
+        "state" => "sensing",
+        "steering" => "tracker",
+        "command" => "controller",
+        _ => return None,
+    })
+}
+
 fn ms(from: Instant, to: Instant) -> f64 {
     to.saturating_duration_since(from).as_secs_f64() * 1e3
 }
@@ -217,7 +228,34 @@ pub fn run(a: &ChaosArgs) -> Result<()> {
     let summary = result?;
     let healed = monkey.done();
     let out = navigate_cmd::out_dir(&a.nav)?;
+    // Every sequence gap is a new publisher (a restarted process) or a counted miss of ours.
+    let mut accounted = true;
+    println!();
+    println!(
+        "{:<9} {:>9} {:>6} {:>10} {:>11} {:>16}",
+        "TOPIC", "RECEIVED", "LOST", "PUBLISHERS", "PRODUCER", "FAULTS OF IT"
+    );
+    for t in &summary.topics {
+        let Some(role) = producer_of(t.topic) else {
+            continue;
+        };
+        let faults = monkey.faults.iter().filter(|f| f.role == role).count() as u64;
+        let ok = t.publishers == 1 + faults;
+        accounted &= ok;
+        println!(
+            "{:<9} {:>9} {:>6} {:>10} {:>11} {:>16}{}",
+            t.topic,
+            t.received,
+            t.lost,
+            t.publishers,
+            role,
+            faults,
+            if ok { "" } else { "  ← unexplained" }
+        );
+    }
     let json = serde_json::json!({
+        "seq_gaps_accounted": accounted,
+        "topics": summary.topics,
         "reached": summary.reached,
         "collision_samples": summary.collision_samples,
         "faults": monkey.faults,
@@ -232,6 +270,9 @@ pub fn run(a: &ChaosArgs) -> Result<()> {
             monkey.faults.len(),
             monkey.plan.len()
         );
+    }
+    if !accounted {
+        anyhow::bail!("a topic had more or fewer publishers than its producer had restarts");
     }
     if !summary.reached || summary.collision_samples > 0 {
         anyhow::bail!(

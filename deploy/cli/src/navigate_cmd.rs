@@ -63,6 +63,20 @@ pub struct Summary {
     pub collision_samples: usize,
     pub mocap_samples: usize,
     pub phi_rate_limit: Option<f64>,
+    /// Sequence accounting of what the watcher received, per topic.
+    pub topics: Vec<TopicStats>,
+}
+
+/// Received messages of a topic, the sequence numbers skipped within a publisher (messages this
+/// watcher missed), and how many publishers (processes) sent them.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TopicStats {
+    pub topic: &'static str,
+    pub received: u64,
+    pub lost: u64,
+    pub duplicated: u64,
+    pub out_of_order: u64,
+    pub publishers: u64,
 }
 
 #[derive(Default)]
@@ -71,6 +85,7 @@ struct Record {
     steering: Vec<Steering>,
     mocap: Vec<MocapFrame>,
     commands: Vec<GaitCommand>,
+    topics: Vec<TopicStats>,
     path: Option<Path>,
     tracking_from: Option<f64>,
     done_at: Option<f64>,
@@ -306,6 +321,7 @@ pub fn run_with(a: &NavArgs, monkey: Option<&mut Monkey>) -> Result<Summary> {
         collision_samples: collisions,
         mocap_samples: tracked_mocap.len(),
         phi_rate_limit: a.phi_rate_limit,
+        topics: rec.topics.clone(),
     };
     let mut csv = String::from("t_s,excursion_m\n");
     for (t, e) in &outside {
@@ -512,6 +528,21 @@ fn watch(
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
+    let stats = |topic, s: srs_runtime::SubStats| TopicStats {
+        topic,
+        received: s.received,
+        lost: s.lost,
+        duplicated: s.duplicated,
+        out_of_order: s.out_of_order,
+        publishers: s.publishers,
+    };
+    rec.topics = vec![
+        stats("mocap", mocap.stats()),
+        stats("state", states.stats()),
+        stats("steering", steering.stats()),
+        stats("command", commands.stats()),
+        stats("path", paths.stats()),
+    ];
     if let Some(f) = failure {
         eprintln!("{f}");
     }

@@ -176,6 +176,9 @@ pub struct SubStats {
     pub lost: u64,
     pub duplicated: u64,
     pub out_of_order: u64,
+    /// Distinct publishers heard from: a restarted or swapped role is a new one, whose
+    /// sequence starts afresh (so its first number is no gap).
+    pub publishers: u64,
 }
 
 /// A subscriber that copies samples out and accounts for gaps per publisher.
@@ -271,7 +274,10 @@ impl<M: Message> Sub<M> {
                     *last = seq;
                 }
             }
-            None => self.last_seq.push((origin, seq)),
+            None => {
+                self.stats.publishers += 1;
+                self.last_seq.push((origin, seq));
+            }
         }
     }
 
