@@ -6,6 +6,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use srs_msgs::{Message, Topic};
@@ -79,10 +80,14 @@ pub(crate) struct Counters {
     pub msgs_out: Cell<u64>,
 }
 
+/// Updates one publisher's connections; false once the publisher is gone.
+pub(crate) type Refresh = Box<dyn Fn() -> bool>;
+
 /// A publisher that stamps the header (snake, seq, stamp, origin) and, in event mode, wakes
 /// the subscribers.
 pub struct Pub<M: Message> {
-    publisher: Publisher<ipc::Service, M, ()>,
+    /// Shared (weakly) with the shell, which updates its connections at the heartbeat rate.
+    publisher: Rc<Publisher<ipc::Service, M, ()>>,
     notifier: Option<Notifier<ipc::Service>>,
     _service: PubSubFactory<ipc::Service, M, ()>,
     snake: u16,
@@ -117,12 +122,29 @@ impl<M: Message> Pub<M> {
             None
         };
         Ok(Self {
-            publisher,
+            publisher: Rc::new(publisher),
             notifier,
             _service: service,
             snake,
             seq: 0,
             counters,
+        })
+    }
+
+    /// Connects subscribers that appeared since the last send and hands them the history (the
+    /// last world, path, plan request or command): iceoryx2 does that only on a send, and a
+    /// quiet publisher (a world sent once, a path per request) would never reach a late
+    /// joiner. Returns false once the `Pub` is gone.
+    pub(crate) fn refresher(&self) -> Refresh {
+        let weak = Rc::downgrade(&self.publisher);
+        Box::new(move || match weak.upgrade() {
+            Some(p) => {
+                if let Err(e) = p.update_connections() {
+                    tracing::debug!(error = ?e, topic = %M::TOPIC, "updating connections");
+                }
+                true
+            }
+            None => false,
         })
     }
 

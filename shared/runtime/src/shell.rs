@@ -2,13 +2,14 @@
 
 use crate::args::{CommonArgs, LogFormat, WaitMode};
 use crate::clock::now_ns;
-use crate::ports::{Counters, Pub, Sub, iox_config};
+use crate::ports::{Counters, Pub, Refresh, Sub, iox_config};
 use anyhow::{Context, Result, anyhow};
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use srs_msgs::{FixedStr, Heartbeat, Message, RoleState};
+use std::cell::RefCell;
 use std::rc::Rc;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -57,6 +58,7 @@ pub struct Shell {
     tick: Duration,
     /// A termination request seen before the loop started (see `signal_flag`).
     stop_requested: bool,
+    refresh: RefCell<Vec<Refresh>>,
 }
 
 /// What the step closure sees of the shell on each pass.
@@ -129,6 +131,7 @@ impl Shell {
             last_error: String::new(),
             tick: HEARTBEAT_PERIOD,
             stop_requested: false,
+            refresh: RefCell::new(Vec::new()),
         })
     }
 
@@ -163,12 +166,14 @@ impl Shell {
     }
 
     pub fn publisher_for<M: Message>(&self, snake: u16) -> Result<Pub<M>> {
-        Pub::new(
+        let p = Pub::new(
             &self.node,
             snake,
             self.args.wait == WaitMode::Event,
             Rc::clone(&self.counters),
-        )
+        )?;
+        self.refresh.borrow_mut().push(p.refresher());
+        Ok(p)
     }
 
     pub fn subscriber<M: Message>(&mut self) -> Result<Sub<M>> {
@@ -194,6 +199,8 @@ impl Shell {
     }
 
     fn publish_heartbeat(&mut self) -> Result<()> {
+        // Late subscribers get the history of quiet publishers within a heartbeat period.
+        self.refresh.borrow_mut().retain(|r| r());
         let mut hb = Heartbeat::zeroed();
         hb.role = FixedStr::new_marked(&self.role);
         hb.implementation = FixedStr::new_marked(&self.implementation);
