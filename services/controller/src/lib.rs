@@ -2,10 +2,14 @@
 //! serve it, chosen by the pipeline file: the ILC of paper §4 (Eq. 5, learning once per gait
 //! period) and the appendix's PID baseline (tracking a sinusoid at the control rate).
 //!
-//! Pure: the binaries `srs-ilc` and `srs-pid` wire it to iceoryx2.
+//! Warm restart (DESIGN §7): a restarted ILC resumes from its predecessor's last command
+//! ([`Resume`]), read back from the command topic's history or from the [`Checkpoint`] the
+//! predecessor saved before each command.
+//!
+//! Pure: the binaries `srs-ilc` and `srs-pid` wire it to iceoryx2 and the runtime's checkpoint.
 
-use serde::Deserialize;
-use srs_control::ilc::{Ilc, IlcConfig, IlcError, IlcStage};
+use serde::{Deserialize, Serialize};
+use srs_control::ilc::{Ilc, IlcConfig, IlcError, IlcStage, IlcState};
 use srs_control::pid::{PidError, PidGains, SinusoidPid};
 use srs_msgs::{ControllerKind, GaitCommand, MAX_MODULES, SnakeState, Steering, TrackStatus};
 use std::path::Path;
@@ -188,6 +192,9 @@ pub struct Controller {
     phi: f64,
     enabled: bool,
     last_period: u32,
+    /// After a resume: the first period seen may already be learned from, or cut by the
+    /// restart, so it only sets `last_period`.
+    skip_period: bool,
     /// origin_ns of the newest input, carried into the command (end-to-end latency).
     origin_ns: u64,
 }
@@ -234,7 +241,28 @@ impl Controller {
             phi: cfg.gait.phi,
             enabled: cfg.gait.enable,
             last_period: 0,
+            skip_period: false,
             origin_ns: 0,
+        }
+    }
+
+    /// An ILC that continues from `resume` (warm restart): same duties, iteration, straight
+    /// amplitude, steering offset and gait enable; no open loop, no new observation.
+    pub fn ilc_resumed(cfg: &ControllerConfig, resume: &Resume) -> Result<Self, ControllerError> {
+        cfg.validate()?;
+        let ilc = Ilc::resume(cfg.ilc_config(), resume.ilc).map_err(ControllerError::Ilc)?;
+        let mut c = Self::with_law(cfg, Law::Ilc(ilc));
+        c.phi = resume.phi.clamp(-PHI_LIMIT, PHI_LIMIT);
+        c.enabled = resume.enabled;
+        c.skip_period = true;
+        Ok(c)
+    }
+
+    /// The learned state, for the ILC only.
+    pub fn ilc_state(&self) -> Option<IlcState> {
+        match &self.law {
+            Law::Ilc(i) => Some(i.state()),
+            Law::Pid { .. } => None,
         }
     }
 
@@ -262,9 +290,13 @@ impl Controller {
         self.origin_ns = s.header.origin_ns;
         match &mut self.law {
             Law::Ilc(ilc) => {
-                // A stopped gait has no amplitudes to learn from.
-                if self.enabled && s.amplitudes_valid != 0 && s.period > self.last_period {
+                // A stopped gait has no amplitudes to learn from. A count below the last one is
+                // a restarted sensing counting afresh: its periods are new, not old ones again.
+                if self.enabled && s.amplitudes_valid != 0 && s.period != self.last_period {
                     self.last_period = s.period;
+                    if std::mem::take(&mut self.skip_period) {
+                        return Ok(());
+                    }
                     let to32 = |a: &[f64]| {
                         let mut o = [0f32; MAX_MODULES];
                         for (d, v) in o.iter_mut().zip(a) {
@@ -360,6 +392,170 @@ impl Controller {
     }
 }
 
+/// What a restarted ILC continues from: its predecessor's last command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Resume {
+    pub ilc: IlcState,
+    /// Steering offset and gait enable of that command, held until the tracker's next steering
+    /// so the gait neither stops nor swings back to the configured offset meanwhile.
+    pub phi: f64,
+    pub enabled: bool,
+    /// Its header seq: the new publisher numbers on from there.
+    pub seq: u64,
+}
+
+/// Why a predecessor's command is not resumed from (the controller then starts fresh).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ResumeError {
+    #[error("it came from controller kind {0}, not the ILC")]
+    Kind(u8),
+    #[error("it is for snake {got}; this controller drives snake {expected}")]
+    Snake { got: u16, expected: u16 },
+    #[error("it has {got} modules; this controller drives {expected}")]
+    Modules { got: usize, expected: usize },
+    #[error("nothing was learned yet (iteration 0)")]
+    NothingLearned,
+    #[error("{field}[{module}] is {value}: {why}")]
+    Value {
+        field: &'static str,
+        module: usize,
+        value: f64,
+        why: &'static str,
+    },
+    #[error("checkpoint lists of {0} differ in length")]
+    Lengths(&'static str),
+}
+
+impl Resume {
+    /// The state of an ILC command of this snake and module count; anything else, and any value
+    /// the ILC could not have sent, is refused.
+    pub fn from_command(c: &GaitCommand, snake: u16, modules: usize) -> Result<Self, ResumeError> {
+        if c.controller != ControllerKind::Ilc as u8 {
+            return Err(ResumeError::Kind(c.controller));
+        }
+        if c.header.snake != snake {
+            return Err(ResumeError::Snake {
+                got: c.header.snake,
+                expected: snake,
+            });
+        }
+        let n = usize::from(c.n_modules);
+        if n != modules || n == 0 || n > MAX_MODULES {
+            return Err(ResumeError::Modules {
+                got: n,
+                expected: modules,
+            });
+        }
+        if c.iteration == 0 {
+            return Err(ResumeError::NothingLearned);
+        }
+        let bad = |field, module, value, why| {
+            Err(ResumeError::Value {
+                field,
+                module,
+                value,
+                why,
+            })
+        };
+        if !c.phi.is_finite() {
+            return bad("phi", 0, c.phi, "not finite");
+        }
+        let mut st = IlcState {
+            duty_pos: [0.0; MAX_MODULES],
+            duty_neg: [0.0; MAX_MODULES],
+            base_desired: 0.0,
+            iteration: c.iteration,
+        };
+        let mut base = 0f64;
+        for i in 0..n {
+            for (field, v) in [("duty_pos", c.duty_pos[i]), ("duty_neg", c.duty_neg[i])] {
+                if !(0.0..=1.0).contains(&v) {
+                    return bad(field, i, v, "outside [0, 1]");
+                }
+            }
+            for (field, v) in [
+                ("desired_pos", c.desired_pos[i]),
+                ("desired_neg", c.desired_neg[i]),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return bad(field, i, v, "not a learned amplitude (finite, > 0)");
+                }
+                // The large side of the steering interpolation is the straight amplitude.
+                base = base.max(v);
+            }
+            st.duty_pos[i] = c.duty_pos[i] as f32;
+            st.duty_neg[i] = c.duty_neg[i] as f32;
+        }
+        st.base_desired = base as f32;
+        Ok(Self {
+            ilc: st,
+            phi: c.phi,
+            enabled: c.enable != 0,
+            seq: c.header.seq,
+        })
+    }
+}
+
+/// The ILC's checkpoint: its last command, saved before each send. The command topic's history
+/// dies with its publisher, so this is what a controller restarted after a crash reads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Checkpoint {
+    pub snake: u16,
+    pub seq: u64,
+    pub controller: u8,
+    pub iteration: u32,
+    pub enable: bool,
+    pub phi: f64,
+    pub duty_pos: Vec<f64>,
+    pub duty_neg: Vec<f64>,
+    pub desired_pos: Vec<f64>,
+    pub desired_neg: Vec<f64>,
+}
+
+impl Checkpoint {
+    pub fn of_command(c: &GaitCommand) -> Self {
+        let n = usize::from(c.n_modules).min(MAX_MODULES);
+        Self {
+            snake: c.header.snake,
+            seq: c.header.seq,
+            controller: c.controller,
+            iteration: c.iteration,
+            enable: c.enable != 0,
+            phi: c.phi,
+            duty_pos: c.duty_pos[..n].to_vec(),
+            duty_neg: c.duty_neg[..n].to_vec(),
+            desired_pos: c.desired_pos[..n].to_vec(),
+            desired_neg: c.desired_neg[..n].to_vec(),
+        }
+    }
+
+    /// What to resume from, by the rules of [`Resume::from_command`].
+    pub fn resume(&self, snake: u16, modules: usize) -> Result<Resume, ResumeError> {
+        let n = self.duty_pos.len();
+        if [&self.duty_neg, &self.desired_pos, &self.desired_neg]
+            .iter()
+            .any(|v| v.len() != n)
+        {
+            return Err(ResumeError::Lengths("duties and desired amplitudes"));
+        }
+        let mut c = GaitCommand::new(self.snake, n).map_err(|_| ResumeError::Modules {
+            got: n,
+            expected: modules,
+        })?;
+        c.header.seq = self.seq;
+        c.controller = self.controller;
+        c.iteration = self.iteration;
+        c.enable = u8::from(self.enable);
+        c.phi = self.phi;
+        c.duty_pos[..n].copy_from_slice(&self.duty_pos);
+        c.duty_neg[..n].copy_from_slice(&self.duty_neg);
+        c.desired_pos[..n].copy_from_slice(&self.desired_pos);
+        c.desired_neg[..n].copy_from_slice(&self.desired_neg);
+        Resume::from_command(&c, snake, modules)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -395,6 +591,20 @@ mod tests {
     }
 
     #[test]
+    fn a_restarted_sensing_does_not_stall_the_learning() {
+        let mut c = Controller::ilc(&ControllerConfig::default()).unwrap();
+        for p in 1..=6 {
+            c.on_state(&state(p, 0.8)).unwrap();
+        }
+        assert_eq!(c.command(0).iteration, 3);
+        // Sensing restarted: its count begins again at 1.
+        c.on_state(&state(1, 0.8)).unwrap();
+        c.on_state(&state(1, 0.8)).unwrap();
+        c.on_state(&state(2, 0.8)).unwrap();
+        assert_eq!(c.command(0).iteration, 5);
+    }
+
+    #[test]
     fn steering_sets_phi_and_done_stops_the_gait() {
         let mut c = Controller::ilc(&ControllerConfig::default()).unwrap();
         let mut s = Steering::default();
@@ -421,6 +631,124 @@ mod tests {
         ));
         let parsed: Result<ControllerConfig, _> = toml::from_str("[gait]\nfrequncy = 1.0");
         assert!(parsed.unwrap_err().to_string().contains("frequncy"));
+    }
+
+    /// The learned state of the 4 modules driven (entries past them are unused).
+    fn used(s: IlcState) -> (u32, f32, Vec<f32>, Vec<f32>) {
+        (
+            s.iteration,
+            s.base_desired,
+            s.duty_pos[..4].to_vec(),
+            s.duty_neg[..4].to_vec(),
+        )
+    }
+
+    /// An ILC that has learned `periods` iterations with steering offset `phi`.
+    fn learned(periods: u32, phi: f64) -> (Controller, GaitCommand) {
+        let mut c = Controller::ilc(&ControllerConfig::default()).unwrap();
+        let mut s = Steering::default();
+        s.phi = phi;
+        s.status = TrackStatus::Tracking as u8;
+        c.on_steering(&s);
+        for p in 1..=3 + periods {
+            c.on_state(&state(p, 0.8 + 0.01 * f64::from(p))).unwrap();
+        }
+        let mut cmd = c.command(3);
+        cmd.header.seq = 41;
+        (c, cmd)
+    }
+
+    #[test]
+    fn resume_continues_where_the_last_command_left_off() {
+        let (before, cmd) = learned(5, -0.2);
+        let r = Resume::from_command(&cmd, 3, 4).unwrap();
+        assert_eq!(used(r.ilc), used(before.ilc_state().unwrap()));
+        assert_eq!((r.seq, r.phi, r.enabled), (41, -0.2, true));
+        let mut after = Controller::ilc_resumed(&ControllerConfig::default(), &r).unwrap();
+        assert_eq!(after.ilc_stage(), Some(IlcStage::Learning));
+        // The same command again: duties, desired amplitudes, offset, iteration.
+        let again = after.command(3);
+        assert_eq!(
+            (
+                again.duty_pos,
+                again.duty_neg,
+                again.desired_pos,
+                again.desired_neg
+            ),
+            (cmd.duty_pos, cmd.duty_neg, cmd.desired_pos, cmd.desired_neg)
+        );
+        assert_eq!((again.iteration, again.phi, again.enable), (5, -0.2, 1));
+        // The first period seen after the restart only sets the count; the next one learns.
+        after.on_state(&state(20, 0.9)).unwrap();
+        assert_eq!(after.command(3).iteration, 5);
+        after.on_state(&state(21, 0.9)).unwrap();
+        assert_eq!(after.command(3).iteration, 6);
+    }
+
+    #[test]
+    fn resume_refuses_what_the_ilc_could_not_have_sent() {
+        let (_, cmd) = learned(2, 0.0);
+        let refused = |c: GaitCommand| Resume::from_command(&c, 3, 4).unwrap_err();
+        let mut c = cmd;
+        c.controller = ControllerKind::Pid as u8;
+        assert_eq!(refused(c), ResumeError::Kind(2));
+        assert!(matches!(
+            Resume::from_command(&cmd, 0, 4),
+            Err(ResumeError::Snake { got: 3, .. })
+        ));
+        assert!(matches!(
+            Resume::from_command(&cmd, 3, 3),
+            Err(ResumeError::Modules { got: 4, .. })
+        ));
+        let mut c = cmd;
+        c.iteration = 0;
+        assert_eq!(refused(c), ResumeError::NothingLearned);
+        let mut c = cmd;
+        c.duty_neg[2] = f64::NAN;
+        assert!(refused(c).to_string().starts_with("duty_neg[2] is NaN"));
+        let mut c = cmd;
+        c.desired_pos[0] = 0.0;
+        assert!(matches!(
+            refused(c),
+            ResumeError::Value {
+                field: "desired_pos",
+                ..
+            }
+        ));
+        let mut c = cmd;
+        c.phi = f64::INFINITY;
+        assert!(matches!(
+            refused(c),
+            ResumeError::Value { field: "phi", .. }
+        ));
+    }
+
+    #[test]
+    fn checkpoint_round_trips() {
+        let (before, cmd) = learned(4, 0.1);
+        let json = serde_json::to_string(&Checkpoint::of_command(&cmd)).unwrap();
+        let cp: Checkpoint = serde_json::from_str(&json).unwrap();
+        let r = cp.resume(3, 4).unwrap();
+        assert_eq!(used(r.ilc), used(before.ilc_state().unwrap()));
+        assert_eq!((r.seq, r.phi), (41, 0.1));
+        assert!(matches!(cp.resume(0, 4), Err(ResumeError::Snake { .. })));
+        let mut short = cp.clone();
+        short.desired_neg.pop();
+        assert!(matches!(short.resume(3, 4), Err(ResumeError::Lengths(_))));
+        let mut many = cp.clone();
+        for v in [
+            &mut many.duty_pos,
+            &mut many.duty_neg,
+            &mut many.desired_pos,
+            &mut many.desired_neg,
+        ] {
+            v.resize(MAX_MODULES + 1, 0.5);
+        }
+        assert!(matches!(
+            many.resume(3, 4),
+            Err(ResumeError::Modules { .. })
+        ));
+        assert!(serde_json::from_str::<Checkpoint>(&json.replace("seq", "sequence")).is_err());
     }
 
     #[test]

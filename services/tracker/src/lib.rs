@@ -10,8 +10,11 @@
 //!
 //! An optional rate limit on φ (rad of offset per second) is the paper's own suggestion for the
 //! overshoot after large steering changes (§5.3); it is off by default.
+//!
+//! Warm restart (DESIGN §7): a restarted tracker takes up the path and the waypoint of its
+//! predecessor's [`Checkpoint`] ([`Tracker::resume`]).
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use srs_msgs::{Path, PathNode, PathStatus, Pose, TrackStatus, wrap_angle};
 
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -124,6 +127,15 @@ impl Tracker {
 
     pub fn waypoints(&self) -> usize {
         self.nodes.len()
+    }
+
+    /// How far along its path the tracker is (`None` before the first path).
+    pub fn progress(&self) -> Option<Progress> {
+        (!self.nodes.is_empty()).then_some(Progress {
+            request_id: self.request_id,
+            waypoint: self.current,
+            n_waypoints: self.nodes.len(),
+        })
     }
 
     /// Takes a planned path. The same request again is ignored (so a republished path does not
@@ -252,6 +264,59 @@ impl Tracker {
     }
 }
 
+/// The waypoint being approached on the path of one request.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Progress {
+    pub request_id: u64,
+    pub waypoint: usize,
+    pub n_waypoints: usize,
+}
+
+/// The tracker's checkpoint: the path it follows and the waypoint it approaches. With it a
+/// restarted tracker carries on at once, whatever became of the path topic's history (it goes
+/// with a restarted planner).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Checkpoint {
+    pub request_id: u64,
+    pub waypoint: usize,
+    /// The waypoints' poses `[x, y, θ]`, m and rad.
+    pub poses: Vec<[f64; 3]>,
+}
+
+impl Tracker {
+    pub fn checkpoint(&self) -> Option<Checkpoint> {
+        (!self.nodes.is_empty()).then(|| Checkpoint {
+            request_id: self.request_id,
+            waypoint: self.current,
+            poses: self
+                .nodes
+                .iter()
+                .map(|n| [n.pose.x, n.pose.y, n.pose.theta])
+                .collect(),
+        })
+    }
+
+    /// Takes up a checkpoint's path at its waypoint (warm restart), with the checks of
+    /// [`Tracker::set_path`]. The planner's path of the same request is then ignored, not
+    /// started again.
+    pub fn resume(&mut self, cp: &Checkpoint) -> Result<(), TrackerError> {
+        let nodes: Vec<PathNode> = cp
+            .poses
+            .iter()
+            .map(|p| PathNode {
+                pose: Pose::new(p[0], p[1], p[2]),
+                ..Default::default()
+            })
+            .collect();
+        let path = Path::new(0, cp.request_id, &nodes).map_err(|e| TrackerError::BadPath {
+            request_id: cp.request_id,
+            why: e.to_string(),
+        })?;
+        self.set_path(&path, Some(cp.waypoint)).map(|_| ())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -356,6 +421,84 @@ mod tests {
         tr.set_path(&straight_path(10), None).unwrap();
         let o = tr.update(Pose::new(0.5, 2.0, 0.0), 0.0).unwrap();
         assert_eq!(o.status, TrackStatus::Failed);
+    }
+
+    #[test]
+    fn a_restart_resumes_at_the_saved_waypoint() {
+        let mut tr = Tracker::new(TrackerConfig::default()).unwrap();
+        assert_eq!(tr.progress(), None);
+        assert_eq!(tr.checkpoint(), None);
+        tr.set_path(&straight_path(10), None).unwrap();
+        for k in 0..40 {
+            tr.update(Pose::new(0.01 * f64::from(k), 0.0, 0.0), f64::from(k) * 0.1)
+                .unwrap();
+        }
+        assert_eq!(
+            tr.progress(),
+            Some(Progress {
+                request_id: 7,
+                waypoint: 4,
+                n_waypoints: 10
+            })
+        );
+        let json = serde_json::to_string(&tr.checkpoint().unwrap()).unwrap();
+        let cp: Checkpoint = serde_json::from_str(&json).unwrap();
+        // A new process goes on at waypoint 4, not 1.
+        let mut again = Tracker::new(TrackerConfig::default()).unwrap();
+        again.resume(&cp).unwrap();
+        assert_eq!(again.progress(), tr.progress());
+        let o = again.update(Pose::new(0.39, 0.0, 0.0), 4.0).unwrap();
+        assert_eq!((o.waypoint, o.status), (4, TrackStatus::Tracking));
+        // The planner's path of the same request does not start it over.
+        assert!(!again.set_path(&straight_path(10), None).unwrap());
+        // The snake moved on during the gap: waypoints it passed are skipped at once.
+        let o = again.update(Pose::new(0.62, 0.0, 0.0), 4.1).unwrap();
+        assert_eq!(o.waypoint, 6);
+        // A new request does start from its beginning.
+        let other = Path::new(0, 8, straight_path(10).nodes()).unwrap();
+        assert!(again.set_path(&other, None).unwrap());
+        assert_eq!(again.progress().unwrap().waypoint, 1);
+    }
+
+    #[test]
+    fn a_bad_checkpoint_is_refused() {
+        let cp = Checkpoint {
+            request_id: 7,
+            waypoint: 3,
+            poses: vec![[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.2, f64::NAN, 0.0]],
+        };
+        let mut tr = Tracker::new(TrackerConfig::default()).unwrap();
+        assert!(
+            tr.resume(&cp)
+                .unwrap_err()
+                .to_string()
+                .contains("non-finite")
+        );
+        let one = Checkpoint {
+            poses: vec![[0.0; 3]],
+            ..cp.clone()
+        };
+        assert!(tr.resume(&one).is_err());
+        let huge = Checkpoint {
+            poses: vec![[0.0; 3]; srs_msgs::MAX_PATH_NODES + 1],
+            ..cp.clone()
+        };
+        assert!(tr.resume(&huge).is_err());
+        assert_eq!(tr.progress(), None);
+        // A waypoint past the end is the last one.
+        let past = Checkpoint {
+            waypoint: 99,
+            poses: vec![[0.0; 3], [0.1, 0.0, 0.0], [0.2, 0.0, 0.0]],
+            ..cp
+        };
+        tr.resume(&past).unwrap();
+        assert_eq!(tr.progress().unwrap().waypoint, 2);
+        for garbage in ["", "{\"request_id\": -1}", "{\"waypoint\": \"a\"}"] {
+            assert!(
+                serde_json::from_str::<Checkpoint>(garbage).is_err(),
+                "{garbage}"
+            );
+        }
     }
 
     proptest! {

@@ -1,10 +1,15 @@
 //! `srs-tracker`: the tracker role. Path + snake state in, steering out.
+//!
+//! Warm restart (DESIGN §7): the tracker saves its path and waypoint in its checkpoint whenever
+//! the waypoint changes; a restarted tracker takes them up before its first step, so it steers on
+//! from that waypoint at once, without waiting for the planner to send the path again (steering
+//! has no history, and a topic's history dies with its publisher).
 
 use anyhow::{Context, Result};
 use clap::Parser;
 use srs_msgs::{Path, SnakeState, Steering};
 use srs_runtime::{CommonArgs, Flow, Shell, init_tracing};
-use srs_tracker::{Tracker, TrackerConfig};
+use srs_tracker::{Checkpoint, Progress, Tracker, TrackerConfig};
 
 #[derive(Parser)]
 #[command(
@@ -35,13 +40,22 @@ fn main() -> Result<()> {
         cfg.phi_rate_limit = args.phi_rate_limit;
     }
     let mut tracker = Tracker::new(cfg)?;
+    let checkpoint =
+        srs_runtime::Checkpoint::new(&args.common.prefix, "tracker", args.common.snake);
+    resume(&mut tracker, &checkpoint);
     let mut shell = Shell::new("tracker", "waypoint", &args.common)?;
     let mut paths = shell.subscriber::<Path>()?;
     let mut states = shell.subscriber::<SnakeState>()?;
     let mut steering = shell.publisher::<Steering>()?;
     let common = args.common.clone();
+    let mut saved: Option<Progress> = tracker.progress();
+    // The planner re-sends its current answer; a refused one is reported once.
+    let mut refused: Option<(u64, u8)> = None;
     shell.run(|ctx| {
         while let Some(p) = paths.recv()? {
+            if refused == Some((p.request_id, p.status)) {
+                continue;
+            }
             match tracker.set_path(&p, None) {
                 Ok(true) => tracing::info!(
                     request_id = p.request_id,
@@ -49,7 +63,10 @@ fn main() -> Result<()> {
                     "tracking a new path"
                 ),
                 Ok(false) => {}
-                Err(e) => ctx.report_error(&e.into()),
+                Err(e) => {
+                    refused = Some((p.request_id, p.status));
+                    ctx.report_error(&e.into());
+                }
             }
         }
         while let Some(s) = states.recv()? {
@@ -75,6 +92,36 @@ fn main() -> Result<()> {
                 Err(e) => ctx.report_error(&e.into()),
             }
         }
+        // Saved only when the waypoint or the path changes.
+        let progress = tracker.progress();
+        if progress != saved
+            && let Some(cp) = tracker.checkpoint()
+        {
+            if let Err(e) = checkpoint.save(&cp) {
+                ctx.report_error(&e.context("a restart will wait for the planner's path"));
+            }
+            saved = progress;
+        }
         Ok(Flow::Continue)
     })
+}
+
+/// Takes up the path and waypoint a predecessor saved in this run, if any.
+fn resume(tracker: &mut Tracker, checkpoint: &srs_runtime::Checkpoint) {
+    let found = match checkpoint.load::<Checkpoint>() {
+        Ok(Some(cp)) => tracker.resume(&cp).map_err(anyhow::Error::new),
+        Ok(None) => return,
+        Err(e) => Err(e),
+    };
+    match (found, tracker.progress()) {
+        (Ok(()), Some(p)) => tracing::info!(
+            request_id = p.request_id,
+            nodes = p.n_waypoints,
+            "resumed tracking at waypoint {}",
+            p.waypoint
+        ),
+        (Ok(()), None) => {}
+        (Err(e), _) => tracing::info!(reason = %format!("{e:#}"),
+            "not resuming from the checkpoint; waiting for a path"),
+    }
 }

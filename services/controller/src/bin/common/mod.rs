@@ -1,11 +1,23 @@
 //! The shell shared by `srs-ilc` and `srs-pid`: same inputs, same output.
+//!
+//! Warm restart of the ILC (DESIGN §7): before its own publisher exists, a starting controller
+//! looks for its predecessor's last command, first on the command topic (history 1, delivered
+//! only while that predecessor still runs and sends, as in a swap), then in the checkpoint the
+//! predecessor saved before each command (after a crash). It resumes from either if it is an
+//! ILC command of this snake with learned values; otherwise it starts fresh. The launcher
+//! removes the checkpoints when a pipeline starts and stops, so none outlives its run.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Parser;
-use srs_controller::{Controller, ControllerConfig};
+use iceoryx2::service::port_factory::PortFactory as _;
+use srs_controller::{Checkpoint, Controller, ControllerConfig, Resume};
 use srs_msgs::{GaitCommand, SnakeState, Steering};
-use srs_runtime::{CommonArgs, Flow, Shell, init_tracing};
+use srs_runtime::{CommonArgs, Flow, Shell, Sub, init_tracing, open_pubsub};
 use std::time::{Duration, Instant};
+
+/// How long a starting ILC waits for a live predecessor's last command: it sends at the command
+/// rate (≥ 4 Hz, 30 Hz by default), and the history arrives with its next send.
+const HISTORY_WAIT: Duration = Duration::from_millis(200);
 
 #[derive(Parser)]
 #[command(
@@ -29,12 +41,38 @@ pub fn run(
     };
     let mut controller = build(&cfg)?;
     let mut shell = Shell::new("controller", implementation, &args.common)?;
+    let snake = args.common.snake;
+    let modules = cfg.gait.modules;
+    // Only the ILC has learned state to keep.
+    let checkpoint = controller
+        .ilc_stage()
+        .is_some()
+        .then(|| srs_runtime::Checkpoint::new(&args.common.prefix, "controller", snake));
+    let resume = checkpoint
+        .as_ref()
+        .and_then(|c| resume_point(&shell, c, snake, modules));
     let mut state = shell.subscriber::<SnakeState>()?;
     let mut steering = shell.subscriber::<Steering>()?;
     let mut commands = shell.publisher::<GaitCommand>()?;
+    if let Some((r, source)) = resume {
+        match Controller::ilc_resumed(&cfg, &r) {
+            Ok(c) => {
+                controller = c;
+                commands.resume_seq(r.seq);
+                tracing::info!(
+                    source,
+                    seq = r.seq,
+                    "resumed ILC at iteration {}",
+                    r.ilc.iteration
+                );
+            }
+            Err(e) => tracing::info!(source, reason = %e, "cannot resume; starting fresh"),
+        }
+    }
+    // A failing save is reported once, not at the command rate.
+    let mut saving = true;
     let period = Duration::from_secs_f64(1.0 / cfg.gait.command_rate);
     let mut next = Instant::now();
-    let snake = args.common.snake;
     shell.run(|ctx| {
         while let Some(s) = steering.recv()? {
             controller.on_steering(&s);
@@ -48,10 +86,76 @@ pub fn run(
         }
         // The command rate keeps the robot's dead man fed even while sensing restarts.
         if ctx.now >= next || (fresh && controller.acts_per_sample()) {
-            commands.send(controller.command(snake))?;
+            let mut cmd = controller.command(snake);
+            if let Some(c) = &checkpoint {
+                // Before the send, so the checkpoint is never behind what anyone received.
+                cmd.header.seq = commands.seq() + 1;
+                cmd.header.snake = snake;
+                match c.save(&Checkpoint::of_command(&cmd)) {
+                    Ok(()) => saving = true,
+                    Err(e) if saving => {
+                        saving = false;
+                        ctx.report_error(&e.context("a restart will start fresh"));
+                    }
+                    Err(_) => {}
+                }
+            }
+            commands.send(cmd)?;
             next = ctx.now + period;
         }
         ctx.wake_at(next);
         Ok(Flow::Continue)
     })
+}
+
+/// The predecessor's last command and where it came from, if there is one to resume from.
+fn resume_point(
+    shell: &Shell,
+    checkpoint: &srs_runtime::Checkpoint,
+    snake: u16,
+    modules: usize,
+) -> Option<(Resume, &'static str)> {
+    match last_command(shell, snake) {
+        Ok(Some(c)) => match Resume::from_command(&c, snake, modules) {
+            Ok(r) => return Some((r, "command history")),
+            Err(e) => tracing::info!(reason = %e, "not resuming from the command history"),
+        },
+        Ok(None) => {}
+        Err(e) => tracing::warn!(error = %format!("{e:#}"), "reading the command history"),
+    }
+    let found = match checkpoint.load::<Checkpoint>() {
+        Ok(Some(c)) => c.resume(snake, modules).map_err(anyhow::Error::new),
+        Ok(None) => return None,
+        Err(e) => Err(e),
+    };
+    match found {
+        Ok(r) => Some((r, "checkpoint")),
+        Err(e) => {
+            tracing::info!(path = %checkpoint.path().display(), reason = %format!("{e:#}"),
+                "not resuming from the checkpoint; starting fresh");
+            None
+        }
+    }
+}
+
+/// The newest command on this snake's command topic, if a live publisher delivers its history
+/// within [`HISTORY_WAIT`]. Without one (the supervisor removed a crashed predecessor's ports)
+/// there is nothing to wait for.
+fn last_command(shell: &Shell, snake: u16) -> Result<Option<GaitCommand>> {
+    let service = open_pubsub::<GaitCommand>(shell.node(), snake)?;
+    if service.dynamic_config().number_of_publishers() == 0 {
+        return Ok(None);
+    }
+    let mut sub =
+        Sub::<GaitCommand>::open(shell.node(), snake).context("subscribing to the commands")?;
+    let end = Instant::now() + HISTORY_WAIT;
+    loop {
+        if let Some(c) = sub.latest()? {
+            return Ok(Some(c));
+        }
+        if Instant::now() >= end {
+            return Ok(None);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
 }
