@@ -20,21 +20,6 @@ fn ready(prefix: &str, roles: &[&str]) -> bool {
         .all(|r| hbs.iter().any(|h| h["role"] == *r && h["state"] == "ready"))
 }
 
-fn pid_of(prefix: &str, role: &str) -> u32 {
-    let out = run(
-        &mut srs(
-            prefix,
-            &["echo", "heartbeat", "--json", "-n", "16", "--timeout", "3"],
-        ),
-        Duration::from_secs(20),
-    );
-    json_lines(&out)
-        .iter()
-        .find(|h| h["role"] == role)
-        .and_then(|h| h["pid"].as_u64())
-        .expect("heartbeat of the role") as u32
-}
-
 fn state_pose(prefix: &str) -> (f64, f64) {
     let out = run(
         &mut srs(
@@ -98,8 +83,8 @@ fn sim_pipeline_moves_and_the_dead_man_stops_it() {
         "centroid moved {moved} m in 3 s with the gait on"
     );
 
-    // Commands stop (the controller is frozen): the dead man vents and the body comes to rest.
-    let controller = pid_of(&prefix, "controller");
+    // Commands stop (the controller is stopped through the supervisor): the dead man vents and
+    // the body comes to rest.
     let spawn_echo = |topic: &str, n: &str| {
         srs(
             &prefix,
@@ -113,10 +98,26 @@ fn sim_pipeline_moves_and_the_dead_man_stops_it() {
     let tel = spawn_echo("telemetry", "120");
     let mocap = spawn_echo("mocap", "240");
     std::thread::sleep(Duration::from_millis(300));
-    signal(controller, libc::SIGSTOP);
+    let stop = run(
+        &mut srs(&prefix, &["stop", "controller"]),
+        Duration::from_secs(10),
+    );
+    assert!(
+        stop.status.success(),
+        "{}",
+        String::from_utf8_lossy(&stop.stderr)
+    );
     let tel = json_lines(&tel.wait_with_output().unwrap());
     let mocap = json_lines(&mocap.wait_with_output().unwrap());
-    signal(controller, libc::SIGCONT);
+    let start = run(
+        &mut srs(&prefix, &["start", "controller"]),
+        Duration::from_secs(10),
+    );
+    assert!(
+        start.status.success(),
+        "{}",
+        String::from_utf8_lossy(&start.stderr)
+    );
     let last_cmd = tel
         .iter()
         .map(|t| t["cmd_seq"].as_u64().unwrap())
