@@ -25,10 +25,10 @@ use std::time::{Duration, Instant};
 
 /// The first restart after a healthy run is immediate; each further one waits twice as long
 /// (from this step), up to the cap.
-const BACKOFF_STEP: Duration = Duration::from_millis(100);
+const BACKOFF_STEP: Duration = Duration::from_millis(50);
 const BACKOFF_MAX: Duration = Duration::from_secs(5);
 /// A role that ran this long without exiting starts its next restart from the minimum backoff.
-const HEALTHY_AFTER: Duration = Duration::from_secs(10);
+const HEALTHY_AFTER: Duration = Duration::from_secs(5);
 
 #[derive(Debug, Clone)]
 pub struct LauncherOptions {
