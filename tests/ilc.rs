@@ -7,37 +7,9 @@ use std::time::Duration;
 #[test]
 fn ilc_process_learns_and_the_snake_goes_straight() {
     let prefix = unique_prefix("ilc");
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
-    let pipeline = dir.join("ilc.toml");
-    let deploy = root.join("deploy").canonicalize().unwrap();
-    std::fs::write(
-        &pipeline,
-        format!(
-            r#"
-name = "ilc-e2e"
-[[role]]
-name = "link"
-implementation = "sim"
-binary = "srs-sim"
-args = ["--scenario", "{d}/scenarios/ilc-straight.toml", "--speed", "4"]
-[[role]]
-name = "sensing"
-binary = "srs-sensing"
-config = "{d}/config/sensing.toml"
-depends_on = ["link"]
-[[role]]
-name = "controller"
-implementation = "ilc"
-binary = "srs-ilc"
-config = "{d}/config/ilc-straight.toml"
-depends_on = ["sensing"]
-"#,
-            d = deploy.display()
-        ),
-    )
-    .unwrap();
+    let pipeline = write_ilc_pipeline(&dir, "ilc-e2e");
     let mut launcher = launch(&pipeline, &prefix, &["--clock", "source"]);
     // Ten learning periods (1 Hz gait) after the open loop and the observation.
     let cmd = wait_for(Duration::from_secs(60), || {

@@ -19,13 +19,6 @@ use srs_runtime::{Sub, iox_config, now_ns, open_pubsub};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-fn deploy() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../deploy")
-        .canonicalize()
-        .unwrap()
-}
-
 fn test_node(prefix: &str) -> Node<ipc::Service> {
     NodeBuilder::new()
         .config(&iox_config(prefix).unwrap())
@@ -111,33 +104,7 @@ fn ilc_resumes_its_learned_duties_after_sigkill() {
     let prefix = unique_prefix("warm_ilc");
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
-    let pipeline = dir.join("ilc.toml");
-    std::fs::write(
-        &pipeline,
-        format!(
-            r#"
-name = "warm-ilc"
-[[role]]
-name = "link"
-implementation = "sim"
-binary = "srs-sim"
-args = ["--scenario", "{d}/scenarios/ilc-straight.toml", "--speed", "4"]
-[[role]]
-name = "sensing"
-binary = "srs-sensing"
-config = "{d}/config/sensing.toml"
-depends_on = ["link"]
-[[role]]
-name = "controller"
-implementation = "ilc"
-binary = "srs-ilc"
-config = "{d}/config/ilc-straight.toml"
-depends_on = ["sensing"]
-"#,
-            d = deploy().display()
-        ),
-    )
-    .unwrap();
+    let pipeline = write_ilc_pipeline(&dir, "warm-ilc");
     let log = dir.join("pipeline.log");
     let launcher = launch_logged(&pipeline, &prefix, &["--clock", "source"], &log);
     {
@@ -307,7 +274,7 @@ binary = "srs-ilc"
 config = "{d}/config/navigate-ilc.toml"
 depends_on = ["sensing"]
 "#,
-            d = deploy().display()
+            d = deploy_dir().display()
         ),
     )
     .unwrap();
@@ -335,7 +302,7 @@ depends_on = ["sensing"]
         })
         .expect("the pipeline never got ready");
         let scenario =
-            srs_scenario::Scenario::load(deploy().join("scenarios/fig10a.toml")).unwrap();
+            srs_scenario::Scenario::load(deploy_dir().join("scenarios/fig10a.toml")).unwrap();
         let request_id = 42;
         requester.send(srs_planner::msgs::request_from_scenario(&scenario, request_id).unwrap());
         let (planner_origin, path) = wait_for(Duration::from_secs(20), || {

@@ -162,6 +162,47 @@ fn launch_with(pipeline: &Path, prefix: &str, extra: &[&str], out: Stdio, err: S
     )
 }
 
+/// The repository's `deploy/` directory.
+pub fn deploy_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../deploy")
+        .canonicalize()
+        .expect("deploy/ of the repository")
+}
+
+/// Writes `dir/<name>.toml`: the ILC straight-gait pipeline (sim at 4× real time, sensing,
+/// ILC) that several tests start, and returns its path.
+pub fn write_ilc_pipeline(dir: &Path, name: &str) -> PathBuf {
+    let pipeline = dir.join(format!("{name}.toml"));
+    std::fs::write(
+        &pipeline,
+        format!(
+            r#"
+name = "{name}"
+[[role]]
+name = "link"
+implementation = "sim"
+binary = "srs-sim"
+args = ["--scenario", "{d}/scenarios/ilc-straight.toml", "--speed", "4"]
+[[role]]
+name = "sensing"
+binary = "srs-sensing"
+config = "{d}/config/sensing.toml"
+depends_on = ["link"]
+[[role]]
+name = "controller"
+implementation = "ilc"
+binary = "srs-ilc"
+config = "{d}/config/ilc-straight.toml"
+depends_on = ["sensing"]
+"#,
+            d = deploy_dir().display()
+        ),
+    )
+    .expect("writing the pipeline");
+    pipeline
+}
+
 /// The next message of a topic of a running pipeline, as JSON (`None` after 10 s without one).
 pub fn try_last(prefix: &str, topic: &str) -> Option<serde_json::Value> {
     let out = run(
