@@ -3,11 +3,15 @@
 //! robot's dead man included), and publishes what the robot and the motion-capture system would:
 //! telemetry at 60 Hz and marker frames at 120 Hz, plus the scenario's world.
 //!
+//! With `--natnet IP` its motion capture goes out as an OptiTrack NatNet server instead of as
+//! MocapFrame (`natnet.rs`), for the mocap role to bring in as from Motive.
+//!
 //! With `--fil-link PATH` it is the robot instead (firmware in the loop, `fil_link.rs`): the
 //! master and module firmware run on the physics and the master's UART is a pseudo-terminal at
 //! PATH, for `srs-radio --port PATH`; only motion capture and the world are published here.
 
 mod fil_link;
+mod natnet;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
@@ -47,6 +51,8 @@ struct Args {
     dt: f64,
     #[command(flatten)]
     fil: fil_link::FilArgs,
+    #[command(flatten)]
+    natnet: natnet::NatNetArgs,
 }
 
 fn parse_snakes(spec: &str) -> Result<Vec<u16>> {
@@ -97,7 +103,8 @@ struct Snake {
     checkpoint: Checkpoint,
     next_checkpoint: f64,
     telemetry: Pub<Telemetry>,
-    mocap: Pub<MocapFrame>,
+    /// None when motion capture goes out over NatNet.
+    mocap: Option<Pub<MocapFrame>>,
     commands: Sub<GaitCommand>,
     next_telemetry: f64,
     next_mocap: f64,
@@ -151,6 +158,11 @@ fn main() -> Result<()> {
             theta: p.theta,
         });
     if let Some(link) = &args.fil.fil_link {
+        if args.natnet.natnet.is_some() {
+            bail!(
+                "--natnet with --fil-link: the firmware-in-the-loop robot publishes its mocap itself"
+            );
+        }
         if snakes.len() != 1 {
             bail!(
                 "--fil-link hosts the firmware of one robot; --snakes names {}",
@@ -215,7 +227,11 @@ fn main() -> Result<()> {
             checkpoint,
             next_checkpoint: 0.0,
             telemetry: shell.publisher_for(id)?,
-            mocap: shell.publisher_for(id)?,
+            mocap: if args.natnet.natnet.is_some() {
+                None
+            } else {
+                Some(shell.publisher_for(id)?)
+            },
             commands: shell.subscriber_for(id)?,
             next_telemetry: 0.0,
             next_mocap: 0.0,
@@ -227,6 +243,20 @@ fn main() -> Result<()> {
     let dt = args.dt;
     let speed = args.speed;
     let realtime = speed == 1.0;
+    let mut natnet = match args.natnet.natnet {
+        Some(ip) => {
+            let scene = fleet
+                .iter()
+                .map(|s| srs_mocap::SceneSnake {
+                    id: s.id,
+                    modules: s.sim.modules(),
+                    module_length_m: s.sim.params().body.module_arc_m,
+                })
+                .collect();
+            Some(natnet::NatNetLink::open(&args.natnet, ip, scene, realtime)?)
+        }
+        None => None,
+    };
     let epoch_ns = now_ns().max(resume_ns);
     let start = Instant::now();
     shell.run(|ctx| {
@@ -237,7 +267,10 @@ fn main() -> Result<()> {
         } else {
             wall * speed
         };
-        for s in &mut fleet {
+        if let Some(n) = natnet.as_mut() {
+            n.serve(ctx);
+        }
+        for (k, s) in fleet.iter_mut().enumerate() {
             while let Some(c) = s.commands.recv()? {
                 match apply_command(&mut s.sim, &c) {
                     Ok(()) => s.cmd_seq = c.header.seq,
@@ -261,7 +294,13 @@ fn main() -> Result<()> {
                     s.mocap_frame += 1;
                     let mut m = mocap(&mut s.sim, s.id, s.mocap_frame)?;
                     m.capture_ns = stamp;
-                    s.mocap.send_at(m, stamp)?;
+                    match (&mut s.mocap, natnet.as_mut()) {
+                        (Some(p), _) => {
+                            p.send_at(m, stamp)?;
+                        }
+                        (None, Some(n)) => n.stage(k, s.mocap_frame, m.markers(), t, stamp, ctx),
+                        (None, None) => {}
+                    }
                 }
                 if t + 1e-9 >= s.next_checkpoint {
                     // 20 Hz of sim time: a restart puts the snake back within a few cm.
