@@ -20,8 +20,19 @@ pub struct PsArgs {
 
 /// Sends `op` and waits for the answer (a swap answers once the new implementation is ready).
 pub fn call(live: &LiveArgs, op: ControlOp, role: &str, implementation: &str) -> Result<String> {
+    call_service(live, CONTROL_SERVICE, op, role, implementation)
+}
+
+/// [`call`] to another server of the control contract (a bridge's `srs/bridge/<station>`).
+fn call_service(
+    live: &LiveArgs,
+    service: &str,
+    op: ControlOp,
+    role: &str,
+    implementation: &str,
+) -> Result<String> {
     let (_cfg, node) = cli_node(live)?;
-    let name = ServiceName::new(CONTROL_SERVICE).map_err(|e| anyhow!("{e:?}"))?;
+    let name = ServiceName::new(service).map_err(|e| anyhow!("{e:?}"))?;
     let service = node
         .service_builder(&name)
         .request_response::<ControlRequest, ControlResponse>()
@@ -68,10 +79,92 @@ pub fn call(live: &LiveArgs, op: ControlOp, role: &str, implementation: &str) ->
     }
 }
 
+/// What every srs-bridge of the prefix answers to `ps` (its routes and remote stations).
+fn bridges(live: &LiveArgs) -> Vec<Value> {
+    let Ok(cfg) = srs_runtime::iox_config(&live.prefix) else {
+        return Vec::new();
+    };
+    let mut names = Vec::new();
+    let _ = ipc::Service::list(&cfg, |d| {
+        let n = d.static_details.name().as_str();
+        if n.starts_with("srs/bridge/") {
+            names.push(n.to_owned());
+        }
+        CallbackProgression::Continue
+    });
+    names.sort();
+    names
+        .iter()
+        .filter_map(|n| call_service(live, n, ControlOp::Ps, "", "").ok())
+        .filter_map(|t| serde_json::from_str(&t).ok())
+        .collect()
+}
+
+fn print_bridge(b: &Value) {
+    let s = &b["session"];
+    println!(
+        "\nbridge {} ({}, Zenoh session {}, {} peer(s), {} router(s)){}",
+        b["station"].as_str().unwrap_or("?"),
+        b["mode"].as_str().unwrap_or("?"),
+        if s["open"] == true {
+            "open"
+        } else {
+            "not open"
+        },
+        s["peers"],
+        s["routers"],
+        s["error"]
+            .as_str()
+            .map(|e| format!(": {e}"))
+            .unwrap_or_default()
+    );
+    println!(
+        "  {:<16} {:<6} {:>10} {:>10} {:>10}",
+        "REMOTE STATION", "STATE", "FOR", "RECEIVED", "LAST RX"
+    );
+    let secs = |x: &Value| x.as_f64().map_or("-".into(), |f| format!("{f:.1}s"));
+    for st in b["stations"].as_array().into_iter().flatten() {
+        println!(
+            "  {:<16} {:<6} {:>10} {:>10} {:>10}",
+            st["station"].as_str().unwrap_or("?"),
+            if st["alive"] == true { "alive" } else { "lost" },
+            secs(&st["changed_s_ago"]),
+            st["received"].to_string(),
+            secs(&st["last_rx_s_ago"]),
+        );
+    }
+    println!(
+        "  {:<4} {:<13} {:<8} {:<28} {:>9} {:>5} {:>5} {:>8}",
+        "DIR", "TOPIC", "SNAKES", "ZENOH KEY", "SAMPLES", "DUP", "LOST", "REFUSED"
+    );
+    let n = |x: &Value| x.as_u64().map_or("-".into(), |v| v.to_string());
+    for r in b["routes"].as_array().into_iter().flatten() {
+        println!(
+            "  {:<4} {:<13} {:<8} {:<28} {:>9} {:>5} {:>5} {:>8}",
+            r["dir"].as_str().unwrap_or("?"),
+            r["topic"].as_str().unwrap_or("?"),
+            r["snakes"].as_str().unwrap_or("?"),
+            r["key"].as_str().unwrap_or("?"),
+            n(&r["samples"]),
+            n(&r["duplicates"]),
+            n(&r["lost"]),
+            n(&r["refused"]),
+        );
+    }
+}
+
 pub fn ps(a: &PsArgs) -> Result<()> {
     let text = call(&a.live, ControlOp::Ps, "", "")?;
+    let bridges = bridges(&a.live);
     if a.json {
-        println!("{text}");
+        if bridges.is_empty() {
+            println!("{text}");
+        } else {
+            let mut v: Value =
+                serde_json::from_str(&text).context("the supervisor's answer is not JSON")?;
+            v["bridges"] = Value::Array(bridges);
+            println!("{v}");
+        }
         return Ok(());
     }
     let v: Value = serde_json::from_str(&text).context("the supervisor's answer is not JSON")?;
@@ -108,6 +201,9 @@ pub fn ps(a: &PsArgs) -> Result<()> {
             num(&r["msgs_out_hz"], 1),
             r["last_error"].as_str().unwrap_or(""),
         );
+    }
+    for b in &bridges {
+        print_bridge(b);
     }
     Ok(())
 }

@@ -124,7 +124,7 @@ pub fn topics(live: &LiveArgs) -> Result<()> {
     .map_err(|e| anyhow!("listing services: {e:?}"))?;
     rows.sort();
     println!(
-        "{:<28} {:<17} {:<22} {:>6} {:>5} {:>5} {:>5}",
+        "{:<28} {:<17} {:<22} {:>6} {:>5} {:>5} {:>5}  BRIDGED",
         "SERVICE", "PATTERN", "TYPE", "BYTES", "PUBS", "SUBS", "NODES"
     );
     for (name, pattern, ty, size, nodes) in rows {
@@ -134,20 +134,46 @@ pub fn topics(live: &LiveArgs) -> Result<()> {
             }
             with_type!(t.topic, M => port_counts::<M>(&node, t.snake))
         });
-        let (pubs, subs) = counts.map_or(("-".into(), "-".into()), |(p, s)| {
-            (p.to_string(), s.to_string())
-        });
+        let (pubs, subs, bridged) = counts
+            .map_or(("-".into(), "-".into(), String::new()), |(p, s, b)| {
+                (p.to_string(), s.to_string(), b)
+            });
         let pattern = pattern.split('(').next().unwrap_or("").to_owned();
-        println!("{name:<28} {pattern:<17} {ty:<22} {size:>6} {pubs:>5} {subs:>5} {nodes:>5}");
+        println!(
+            "{name:<28} {pattern:<17} {ty:<22} {size:>6} {pubs:>5} {subs:>5} {nodes:>5}  {bridged}"
+        );
     }
     Ok(())
 }
 
-fn port_counts<M: Message>(node: &Node<ipc::Service>, snake: u16) -> Option<(usize, usize)> {
+/// Publisher and subscriber counts, and the bridge's ports among them: srs-bridge names its
+/// publishers `bridge:in:<remote station>` and its subscribers `bridge:out:<own station>`.
+fn port_counts<M: Message>(
+    node: &Node<ipc::Service>,
+    snake: u16,
+) -> Option<(usize, usize, String)> {
     let s = open_pubsub::<M>(node, snake).ok()?;
     let d = s.dynamic_config();
+    let mut bridged = Vec::new();
+    d.list_publishers(|p| {
+        if let Some(st) = p.publisher_name.as_str().strip_prefix("bridge:in:") {
+            bridged.push(format!("in from {st}"));
+        }
+        CallbackProgression::Continue
+    });
+    d.list_subscribers(|p| {
+        if let Some(st) = p.subscriber_name.as_str().strip_prefix("bridge:out:") {
+            bridged.push(format!("out as srs/{st}/{snake}/{}", M::TOPIC.as_str()));
+        }
+        CallbackProgression::Continue
+    });
+    bridged.dedup();
     // Our own node does not hold ports here, so the counts are the pipeline's.
-    Some((d.number_of_publishers(), d.number_of_subscribers()))
+    Some((
+        d.number_of_publishers(),
+        d.number_of_subscribers(),
+        bridged.join(", "),
+    ))
 }
 
 pub fn nodes(live: &LiveArgs) -> Result<()> {

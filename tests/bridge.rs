@@ -1,0 +1,878 @@
+//! Three base stations on three hosts, bridged over Zenoh (issue 11). Each host is a network
+//! namespace made here, wired to a switch namespace by a veth pair (10.77.0.0/24); each runs
+//! its own pipeline under its own iceoryx2 prefix with `ip netns exec HOST srs up`:
+//!
+//! * a (10.77.0.1): snake 0 (sim on fig10a, sensing, tracker, ILC); its state and plan requests
+//!   go out, paths come in from b;
+//! * b (10.77.0.2): the planner for snake 0, and a monitor of snakes 0 and 1 from any station;
+//! * c (10.77.0.3): snake 1 (sim, sensing, ILC), and the fleet monitor of snake 0.
+//!
+//! The planner on b plans for the snake on a; c sees both snakes. Then a's switch port goes
+//! down for 6 s: a's snake goes on under its local controller (no dead man), b and c keep
+//! exchanging snake 1, nothing of snake 0 crosses, the bridges see station a go and report it; a
+//! plan request made on a during the cut is answered once the link is back (history query on
+//! reconnection). Throughout, every bridged stream's header seq rises strictly (no duplicate,
+//! nothing out of order) and arrives with the origin's seq and stamps.
+
+use iceoryx2::prelude::*;
+use srs_e2e::*;
+use srs_msgs::{
+    GaitCommand, Heartbeat, Message, Path, PathStatus, PlanRequest, RoleState, SnakeState,
+    Steering, Telemetry, Topic,
+};
+use srs_runtime::{Sub, SubStats, cleanup_prefix, iox_config, now_ns, open_pubsub};
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path as FsPath, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+const HOSTS: [&str; 3] = ["a", "b", "c"];
+const CUT: Duration = Duration::from_secs(6);
+
+/// `ip ARGS`, its stderr on failure.
+fn ip(args: &[&str]) -> Result<(), String> {
+    let out = Command::new("ip")
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|e| format!("running `ip {}`: {e}", args.join(" ")))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "`ip {}` failed: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+    }
+}
+
+/// The namespaces of this test; deleted on drop (their veths go with them), even on a failure.
+struct Lab {
+    tag: String,
+    made: Vec<String>,
+}
+
+impl Lab {
+    fn ns(&self, host: &str) -> String {
+        format!("{}-{host}", self.tag)
+    }
+    fn switch(&self) -> String {
+        self.ns("sw")
+    }
+
+    /// Hosts a, b, c on one switch; panics with what is missing when it cannot.
+    fn new() -> Lab {
+        let mut lab = Lab {
+            tag: format!("srsbr{}", std::process::id()),
+            made: Vec::new(),
+        };
+        let need = |r: Result<(), String>| {
+            r.unwrap_or_else(|e| {
+                panic!(
+                    "the bridge test makes its hosts as network namespaces and needs root and iproute2 (`ip netns`): {e}"
+                )
+            })
+        };
+        for h in HOSTS.iter().copied().chain(["sw"]) {
+            let ns = lab.ns(h);
+            need(ip(&["netns", "add", &ns]));
+            lab.made.push(ns);
+        }
+        let sw = lab.switch();
+        need(ip(&["-n", &sw, "link", "add", "br0", "type", "bridge"]));
+        need(ip(&["-n", &sw, "link", "set", "br0", "up"]));
+        for (i, h) in HOSTS.iter().enumerate() {
+            let ns = lab.ns(h);
+            let port = format!("v{h}");
+            need(ip(&[
+                "-n", &sw, "link", "add", &port, "type", "veth", "peer", "name", "eth0", "netns",
+                &ns,
+            ]));
+            need(ip(&["-n", &sw, "link", "set", &port, "master", "br0"]));
+            need(ip(&["-n", &sw, "link", "set", &port, "up"]));
+            let addr = format!("10.77.0.{}/24", i + 1);
+            need(ip(&["-n", &ns, "addr", "add", &addr, "dev", "eth0"]));
+            need(ip(&["-n", &ns, "link", "set", "eth0", "up"]));
+            need(ip(&["-n", &ns, "link", "set", "lo", "up"]));
+        }
+        lab
+    }
+
+    /// Takes host `h`'s switch port down (`up = false`) or back up.
+    fn link(&self, h: &str, up: bool) {
+        ip(&[
+            "-n",
+            &self.switch(),
+            "link",
+            "set",
+            &format!("v{h}"),
+            if up { "up" } else { "down" },
+        ])
+        .unwrap();
+    }
+}
+
+impl Drop for Lab {
+    fn drop(&mut self) {
+        for ns in self.made.iter().rev() {
+            if let Err(e) = ip(&["netns", "del", ns]) {
+                eprintln!("cleaning up: {e}");
+            }
+        }
+    }
+}
+
+/// Removes a prefix's shared memory when dropped (after the pipelines and monitors).
+struct CleanPrefix(String);
+impl Drop for CleanPrefix {
+    fn drop(&mut self) {
+        cleanup_prefix(&self.0);
+    }
+}
+
+fn write_station(dir: &FsPath, host: &str, roles: &str, bridge: &str) -> PathBuf {
+    let cfg = dir.join(format!("bridge-{host}.toml"));
+    std::fs::write(&cfg, bridge).unwrap();
+    let pipeline = dir.join(format!("{host}.toml"));
+    std::fs::write(
+        &pipeline,
+        format!(
+            "name = \"station-{host}\"\n{roles}\n[[role]]\nname = \"bridge\"\nimplementation = \"zenoh\"\nbinary = \"srs-bridge\"\nconfig = \"{}\"\n",
+            cfg.display()
+        ),
+    )
+    .unwrap();
+    pipeline
+}
+
+/// Stops the monitors on a failure too, so that their nodes leave the prefixes.
+struct StopOnDrop(Arc<AtomicBool>);
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
+/// One received sample as the test saw it.
+#[derive(Debug, Clone, Copy)]
+struct Rec {
+    /// When it arrived, s since the test's epoch.
+    t: f64,
+    seq: u64,
+    origin_ns: u64,
+    /// Per topic: request id (plan request, path, steering), `vented` (telemetry), enable (command).
+    tag: u64,
+}
+
+#[derive(Debug, Default, Clone)]
+struct Stream {
+    recs: Vec<Rec>,
+    stats: SubStats,
+}
+
+/// Everything the monitors saw, by "<host> <topic>/<snake>"; and the ready roles per host.
+#[derive(Debug, Default)]
+struct Seen {
+    streams: BTreeMap<String, Stream>,
+    ready: BTreeMap<String, BTreeSet<String>>,
+}
+
+type Shared = Arc<Mutex<Seen>>;
+
+fn key(host: &str, topic: Topic, snake: u16) -> String {
+    format!("{host} {}/{snake}", topic.as_str())
+}
+
+trait Poll {
+    fn poll(&mut self, seen: &Shared, epoch: Instant);
+}
+
+struct Watch<M: Message> {
+    sub: Sub<M>,
+    key: String,
+    tag: fn(&M) -> u64,
+}
+
+impl<M: Message> Poll for Watch<M> {
+    fn poll(&mut self, seen: &Shared, epoch: Instant) {
+        let mut got = Vec::new();
+        while let Ok(Some(m)) = self.sub.recv() {
+            got.push(Rec {
+                t: epoch.elapsed().as_secs_f64(),
+                seq: m.header().seq,
+                origin_ns: m.header().origin_ns,
+                tag: (self.tag)(&m),
+            });
+        }
+        let mut s = seen.lock().unwrap();
+        let e = s.streams.entry(self.key.clone()).or_default();
+        e.recs.extend(got);
+        e.stats = self.sub.stats();
+    }
+}
+
+struct Ready {
+    sub: Sub<Heartbeat>,
+    host: String,
+}
+
+impl Poll for Ready {
+    fn poll(&mut self, seen: &Shared, _epoch: Instant) {
+        while let Ok(Some(h)) = self.sub.recv() {
+            if h.state() == Some(RoleState::Ready) {
+                seen.lock()
+                    .unwrap()
+                    .ready
+                    .entry(self.host.clone())
+                    .or_default()
+                    .insert(h.role.as_str().to_owned());
+            }
+        }
+    }
+}
+
+fn watch<M: Message>(
+    node: &Node<ipc::Service>,
+    host: &str,
+    snake: u16,
+    tag: fn(&M) -> u64,
+) -> Box<dyn Poll> {
+    Box::new(Watch::<M> {
+        sub: Sub::open(node, snake).unwrap(),
+        key: key(host, M::TOPIC, snake),
+        tag,
+    })
+}
+
+/// Opens the subscribers a host's monitor drains.
+type MakePolls = fn(&Node<ipc::Service>, &str) -> Vec<Box<dyn Poll>>;
+
+/// A thread with its own node in `prefix` draining the subscribers `make` opens, every 2 ms.
+fn monitor(
+    prefix: String,
+    host: &'static str,
+    seen: Shared,
+    stop: Arc<AtomicBool>,
+    epoch: Instant,
+    make: MakePolls,
+) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        let cfg = iox_config(&prefix).unwrap();
+        let node = NodeBuilder::new()
+            .name(&NodeName::new(&format!("e2e-bridge-monitor-{host}")).unwrap())
+            .config(&cfg)
+            .create::<ipc::Service>()
+            .unwrap();
+        let mut polls = make(&node, host);
+        polls.push(Box::new(Ready {
+            sub: Sub::open(&node, 0).unwrap(),
+            host: host.to_owned(),
+        }));
+        while !stop.load(Ordering::Relaxed) {
+            for p in &mut polls {
+                p.poll(&seen, epoch);
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    })
+}
+
+fn none<M>(_: &M) -> u64 {
+    0
+}
+
+/// A path's request id and status in one tag.
+fn path_tag(p: &Path) -> u64 {
+    (p.request_id << 8) | u64::from(p.status)
+}
+
+fn is_path(r: &Rec, id: u64) -> bool {
+    r.tag >> 8 == id
+}
+
+fn make_a(node: &Node<ipc::Service>, h: &str) -> Vec<Box<dyn Poll>> {
+    vec![
+        watch::<SnakeState>(node, h, 0, none),
+        watch::<Path>(node, h, 0, path_tag),
+        watch::<Steering>(node, h, 0, |s| s.request_id),
+        watch::<Telemetry>(node, h, 0, |t| u64::from(t.vented)),
+        watch::<GaitCommand>(node, h, 0, |c| u64::from(c.enable)),
+    ]
+}
+
+fn make_b(node: &Node<ipc::Service>, h: &str) -> Vec<Box<dyn Poll>> {
+    vec![
+        watch::<PlanRequest>(node, h, 0, |r| r.request_id),
+        watch::<Path>(node, h, 0, path_tag),
+        watch::<SnakeState>(node, h, 0, none),
+        watch::<SnakeState>(node, h, 1, none),
+    ]
+}
+
+fn make_c(node: &Node<ipc::Service>, h: &str) -> Vec<Box<dyn Poll>> {
+    vec![
+        watch::<SnakeState>(node, h, 0, none),
+        watch::<SnakeState>(node, h, 1, none),
+    ]
+}
+
+fn stream(seen: &Shared, host: &str, topic: Topic, snake: u16) -> Stream {
+    seen.lock()
+        .unwrap()
+        .streams
+        .get(&key(host, topic, snake))
+        .cloned()
+        .unwrap_or_default()
+}
+
+/// Samples of a stream that arrived in `[from, to)` (s since the epoch).
+fn count_between(s: &Stream, from: f64, to: f64) -> usize {
+    s.recs.iter().filter(|r| r.t >= from && r.t < to).count()
+}
+
+/// A publisher of plan requests in `prefix`, waking event-mode subscribers like a role would.
+struct Requester {
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, PlanRequest, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    seq: u64,
+    _node: Node<ipc::Service>,
+}
+
+impl Requester {
+    fn new(prefix: &str) -> Requester {
+        let cfg = iox_config(prefix).unwrap();
+        let node = NodeBuilder::new()
+            .name(&NodeName::new("e2e-bridge-requester").unwrap())
+            .config(&cfg)
+            .create::<ipc::Service>()
+            .unwrap();
+        let publisher = open_pubsub::<PlanRequest>(&node, 0)
+            .unwrap()
+            .publisher_builder()
+            .create()
+            .unwrap();
+        let q = Topic::PlanRequest.qos();
+        let notifier = node
+            .service_builder(&ServiceName::new(&Topic::PlanRequest.event_name(0)).unwrap())
+            .event()
+            .max_notifiers(q.max_publishers)
+            .max_listeners(q.max_subscribers)
+            .max_nodes(q.max_nodes)
+            .open_or_create()
+            .unwrap()
+            .notifier_builder()
+            .create()
+            .unwrap();
+        Requester {
+            publisher,
+            notifier,
+            seq: 0,
+            _node: node,
+        }
+    }
+
+    fn send(&mut self, mut req: PlanRequest) -> PlanRequest {
+        self.seq += 1;
+        req.header.seq = self.seq;
+        req.header.stamp_ns = now_ns();
+        req.header.origin_ns = req.header.stamp_ns;
+        self.publisher.send_copy(req).unwrap();
+        self.notifier.notify().unwrap();
+        req
+    }
+}
+
+fn ps_json(prefix: &str) -> serde_json::Value {
+    let out = run(&mut srs(prefix, &["ps", "--json"]), Duration::from_secs(30));
+    assert!(
+        out.status.success(),
+        "srs ps: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("ps --json is JSON")
+}
+
+fn bridge_station<'a>(ps: &'a serde_json::Value, station: &str) -> Option<&'a serde_json::Value> {
+    ps["bridges"][0]["stations"]
+        .as_array()?
+        .iter()
+        .find(|s| s["station"] == station)
+}
+
+fn role_state(ps: &serde_json::Value, role: &str) -> String {
+    ps["roles"]
+        .as_array()
+        .and_then(|r| r.iter().find(|x| x["role"] == role))
+        .and_then(|r| r["state"].as_str())
+        .unwrap_or("?")
+        .to_owned()
+}
+
+/// Header seq strictly rising: no duplicate, nothing out of order, as one publisher sent it.
+fn assert_rising(what: &str, s: &Stream) {
+    assert_eq!(s.stats.duplicated, 0, "{what}: duplicates {:?}", s.stats);
+    assert_eq!(
+        s.stats.out_of_order, 0,
+        "{what}: out of order {:?}",
+        s.stats
+    );
+    assert_eq!(s.stats.publishers, 1, "{what}: one publisher {:?}", s.stats);
+    for w in s.recs.windows(2) {
+        assert!(
+            w[1].seq > w[0].seq,
+            "{what}: seq {} after {}",
+            w[1].seq,
+            w[0].seq
+        );
+    }
+}
+
+#[test]
+fn three_stations_bridge_over_zenoh_and_survive_a_cut_link() {
+    let started = Instant::now();
+    for b in [
+        "srs",
+        "srs-bridge",
+        "srs-sim",
+        "srs-sensing",
+        "srs-tracker",
+        "srs-ilc",
+        "srs-planner",
+    ] {
+        bin(b);
+    }
+    let lab = Lab::new();
+    let dir = std::env::temp_dir().join(format!("{}-files", lab.tag));
+    std::fs::create_dir_all(&dir).unwrap();
+    let d = deploy_dir();
+    let d = d.display();
+    let prefixes: Vec<String> = HOSTS
+        .iter()
+        .map(|h| unique_prefix(&format!("bridge_{h}")))
+        .collect();
+    let _clean: Vec<CleanPrefix> = prefixes.iter().cloned().map(CleanPrefix).collect();
+    let bridge_common = "lease_ms = 2000\nreconnect_ms = 500\n";
+    let a = write_station(
+        &dir,
+        "a",
+        &format!(
+            r#"
+[[role]]
+name = "link"
+implementation = "sim"
+binary = "srs-sim"
+args = ["--scenario", "{d}/scenarios/fig10a.toml"]
+[[role]]
+name = "sensing"
+binary = "srs-sensing"
+config = "{d}/config/sensing.toml"
+depends_on = ["link"]
+[[role]]
+name = "tracker"
+implementation = "waypoint"
+binary = "srs-tracker"
+depends_on = ["sensing"]
+[[role]]
+name = "controller"
+implementation = "ilc"
+binary = "srs-ilc"
+config = "{d}/config/navigate-ilc.toml"
+depends_on = ["sensing"]
+"#
+        ),
+        &format!(
+            "station = \"a\"\nlisten = [\"tcp/10.77.0.1:7447\"]\nconnect = [\"tcp/10.77.0.2:7447\"]\n{bridge_common}\
+             [[out]]\ntopics = [\"state\", \"plan_request\"]\n[[in]]\nfrom = \"b\"\ntopics = [\"path\"]\n"
+        ),
+    );
+    let b = write_station(
+        &dir,
+        "b",
+        "[[role]]\nname = \"planner\"\nimplementation = \"astar\"\nbinary = \"srs-planner\"\n",
+        &format!(
+            "station = \"b\"\nlisten = [\"tcp/10.77.0.2:7447\"]\n{bridge_common}\
+             [[out]]\ntopics = [\"path\"]\n[[in]]\nfrom = \"a\"\ntopics = [\"plan_request\"]\n\
+             [[in]]\nfrom = \"*\"\ntopics = [\"state\"]\nsnakes = [0, 1]\n"
+        ),
+    );
+    let c = write_station(
+        &dir,
+        "c",
+        &format!(
+            r#"
+[[role]]
+name = "link"
+implementation = "sim"
+binary = "srs-sim"
+args = ["--scenario", "{d}/scenarios/ilc-straight.toml"]
+[[role]]
+name = "sensing"
+binary = "srs-sensing"
+config = "{d}/config/sensing.toml"
+depends_on = ["link"]
+[[role]]
+name = "controller"
+implementation = "ilc"
+binary = "srs-ilc"
+config = "{d}/config/ilc-straight.toml"
+depends_on = ["sensing"]
+"#
+        ),
+        &format!(
+            "station = \"c\"\nlisten = [\"tcp/10.77.0.3:7447\"]\nconnect = [\"tcp/10.77.0.1:7447\", \"tcp/10.77.0.2:7447\"]\n{bridge_common}\
+             [[out]]\ntopics = [\"state\"]\n[[in]]\nfrom = \"*\"\ntopics = [\"state\"]\nsnakes = [0]\n"
+        ),
+    );
+
+    // Each station's pipeline inside its host.
+    let mut ups = Vec::new();
+    for (i, (h, pipeline)) in HOSTS.iter().zip([&a, &b, &c]).enumerate() {
+        let log = std::fs::File::create(dir.join(format!("{h}.log"))).unwrap();
+        let mut cmd = Command::new("ip");
+        cmd.args(["netns", "exec", &lab.ns(h)])
+            .arg(bin("srs"))
+            .arg("up")
+            .arg(pipeline)
+            .args(["--prefix", &prefixes[i]])
+            .env("RUST_LOG", "info")
+            .stdout(log.try_clone().unwrap())
+            .stderr(log);
+        if *h == "c" {
+            cmd.args(["--snake", "1"]);
+        }
+        ups.push(Proc::spawn(&format!("srs up on {h}"), &mut cmd));
+    }
+    let logs = || {
+        HOSTS
+            .iter()
+            .map(|h| {
+                format!(
+                    "--- {h}.log\n{}",
+                    std::fs::read_to_string(dir.join(format!("{h}.log"))).unwrap_or_default()
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+
+    let epoch = Instant::now();
+    let seen: Shared = Arc::default();
+    let stop = Arc::new(AtomicBool::new(false));
+    let _stop_monitors = StopOnDrop(Arc::clone(&stop));
+    let monitors: Vec<_> = [
+        ("a", make_a as fn(&_, &_) -> _),
+        ("b", make_b),
+        ("c", make_c),
+    ]
+    .into_iter()
+    .enumerate()
+    .map(|(i, (h, make))| {
+        monitor(
+            prefixes[i].clone(),
+            h,
+            Arc::clone(&seen),
+            Arc::clone(&stop),
+            epoch,
+            make,
+        )
+    })
+    .collect();
+    let now = || epoch.elapsed().as_secs_f64();
+
+    let needed: [(&str, &[&str]); 3] = [
+        ("a", &["link", "sensing", "tracker", "controller", "bridge"]),
+        ("b", &["planner", "bridge"]),
+        ("c", &["link", "sensing", "controller", "bridge"]),
+    ];
+    let all_ready = wait_for(Duration::from_secs(60), || {
+        let s = seen.lock().unwrap();
+        needed
+            .iter()
+            .all(|(h, roles)| {
+                roles
+                    .iter()
+                    .all(|r| s.ready.get(*h).is_some_and(|x| x.contains(*r)))
+            })
+            .then_some(())
+    });
+    assert!(
+        all_ready.is_some(),
+        "roles not ready within 60 s: {:?}\n{}",
+        seen.lock().unwrap().ready,
+        logs()
+    );
+
+    // The bridges find each other: both snakes' state crosses to the monitors.
+    let t_ready = now();
+    let crossed = wait_for(Duration::from_secs(30), || {
+        let n = |h, s| count_between(&stream(&seen, h, Topic::State, s), t_ready, f64::MAX);
+        (n("c", 0) > 10 && n("b", 0) > 10 && n("b", 1) > 10).then_some(())
+    });
+    assert!(
+        crossed.is_some(),
+        "state did not cross between the stations\n{}",
+        logs()
+    );
+    let connect_s = now() - t_ready;
+
+    // The planner on b plans for the snake on a.
+    let scenario = srs_scenario::Scenario::load(format!("{d}/scenarios/fig10a.toml")).unwrap();
+    let mut requester = Requester::new(&prefixes[0]);
+    let req1 = requester.send(srs_planner::msgs::request_from_scenario(&scenario, 1).unwrap());
+    let t_req1 = now();
+    let path1 = wait_for(Duration::from_secs(30), || {
+        stream(&seen, "a", Topic::Path, 0)
+            .recs
+            .iter()
+            .find(|r| is_path(r, 1))
+            .copied()
+    })
+    .unwrap_or_else(|| panic!("no path for request 1 came back to a\n{}", logs()));
+    let plan_round_trip_s = path1.t - t_req1;
+    assert_eq!(
+        path1.tag & 0xff,
+        PathStatus::Ok as u64,
+        "path 1 failed\n{}",
+        logs()
+    );
+    // Through two bridges and the planner, the path keeps the request's origin stamp.
+    assert_eq!(path1.origin_ns, req1.header.origin_ns);
+    let tracking = wait_for(Duration::from_secs(20), || {
+        stream(&seen, "a", Topic::Steering, 0)
+            .recs
+            .iter()
+            .any(|r| r.tag == 1)
+            .then_some(())
+    });
+    assert!(
+        tracking.is_some(),
+        "a's tracker never steered on path 1\n{}",
+        logs()
+    );
+
+    // What the CLI shows: bridged topics with their stations, and the remote stations.
+    let topics = run(&mut srs(&prefixes[2], &["topics"]), Duration::from_secs(30));
+    let text = String::from_utf8_lossy(&topics.stdout);
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("srs/0/state "))
+        .unwrap_or("");
+    assert!(line.contains("in from a"), "srs topics on c:\n{text}");
+    let topics_a = run(&mut srs(&prefixes[0], &["topics"]), Duration::from_secs(30));
+    let text_a = String::from_utf8_lossy(&topics_a.stdout);
+    assert!(
+        text_a
+            .lines()
+            .any(|l| l.starts_with("srs/0/plan_request ")
+                && l.contains("out as srs/a/0/plan_request")),
+        "srs topics on a:\n{text_a}"
+    );
+    let ps_c = ps_json(&prefixes[2]);
+    for st in ["a", "b"] {
+        assert_eq!(
+            bridge_station(&ps_c, st).map(|s| s["alive"].clone()),
+            Some(serde_json::json!(true)),
+            "station {st} in c's srs ps: {ps_c}"
+        );
+    }
+    let ps_text = run(&mut srs(&prefixes[2], &["ps"]), Duration::from_secs(30));
+    let ps_text = String::from_utf8_lossy(&ps_text.stdout);
+    eprintln!("srs topics on c:\n{text}\nsrs ps on c:\n{ps_text}");
+    assert!(
+        ps_text.contains("bridge c (peer") && ps_text.contains("REMOTE STATION"),
+        "{ps_text}"
+    );
+
+    // Cut a off the switch.
+    std::thread::sleep(Duration::from_secs(2));
+    let t_cut = now();
+    lab.link("a", false);
+    std::thread::sleep(Duration::from_secs(1));
+    let req2 = requester.send(srs_planner::msgs::request_from_scenario(&scenario, 2).unwrap());
+    // Past the 2 s lease: the others have seen station a go; a misses b.
+    std::thread::sleep(Duration::from_secs(3));
+    let ps_c_cut = ps_json(&prefixes[2]);
+    let ps_a_cut = ps_json(&prefixes[0]);
+    let rest = CUT.as_secs_f64() - (now() - t_cut);
+    std::thread::sleep(Duration::from_secs_f64(rest.max(0.0)));
+    let t_restore = now();
+    lab.link("a", true);
+
+    assert_eq!(
+        bridge_station(&ps_c_cut, "a").map(|s| s["alive"].clone()),
+        Some(serde_json::json!(false)),
+        "c should see station a lost during the cut: {ps_c_cut}"
+    );
+    assert_eq!(
+        role_state(&ps_a_cut, "bridge"),
+        "degraded",
+        "a's bridge misses b: {ps_a_cut}"
+    );
+    // The bridge being degraded holds nothing else: a's roles all keep running.
+    for r in ["link", "sensing", "tracker", "controller"] {
+        assert_eq!(
+            role_state(&ps_a_cut, r),
+            "ready",
+            "{r} on a during the cut: {ps_a_cut}"
+        );
+    }
+
+    // The link is back: a's snake reaches c again, and the request made during the cut is
+    // planned on b and its path reaches a.
+    let back = wait_for(Duration::from_secs(30), || {
+        stream(&seen, "c", Topic::State, 0)
+            .recs
+            .iter()
+            .find(|r| r.t > t_restore)
+            .map(|r| r.t)
+    })
+    .unwrap_or_else(|| {
+        panic!(
+            "snake 0 never reached c again after the link came back\n{}",
+            logs()
+        )
+    });
+    let reconnect_s = back - t_restore;
+    let path2 = wait_for(Duration::from_secs(30), || {
+        stream(&seen, "a", Topic::Path, 0)
+            .recs
+            .iter()
+            .find(|r| is_path(r, 2))
+            .copied()
+    })
+    .unwrap_or_else(|| {
+        panic!(
+            "the request made during the cut was never answered\n{}",
+            logs()
+        )
+    });
+    assert_eq!(path2.origin_ns, req2.header.origin_ns);
+    assert!(path2.t > t_restore);
+    let steered2 = wait_for(Duration::from_secs(20), || {
+        stream(&seen, "a", Topic::Steering, 0)
+            .recs
+            .iter()
+            .any(|r| r.tag == 2)
+            .then_some(())
+    });
+    assert!(
+        steered2.is_some(),
+        "a's tracker never took path 2\n{}",
+        logs()
+    );
+    std::thread::sleep(Duration::from_secs(1));
+    let ps_c_back = ps_json(&prefixes[2]);
+    let ps_a_back = ps_json(&prefixes[0]);
+
+    stop.store(true, Ordering::Relaxed);
+    for m in monitors {
+        m.join().unwrap();
+    }
+    let s = |h, t, n| stream(&seen, h, t, n);
+
+    // a ran on by itself: state on, commands on, never vented by the dead man.
+    let state_a = s("a", Topic::State, 0);
+    let during = count_between(&state_a, t_cut, t_restore);
+    assert!(
+        during as f64 > 40.0 * CUT.as_secs_f64(),
+        "a's state during the cut: {during} samples"
+    );
+    let commands = s("a", Topic::Command, 0);
+    assert!(
+        count_between(&commands, t_cut, t_restore) > 20,
+        "a's controller stopped during the cut"
+    );
+    let tel = s("a", Topic::Telemetry, 0);
+    let vented: Vec<f64> = tel
+        .recs
+        .iter()
+        .filter(|r| r.t > path1.t + 1.0 && r.tag != 0)
+        .map(|r| r.t)
+        .collect();
+    assert!(
+        vented.is_empty(),
+        "a's snake was vented at {vented:?} s (cut {t_cut:.1}–{t_restore:.1})"
+    );
+
+    // Nothing of snake 0 crossed during the cut; snake 1 went on between b and c.
+    let c0 = s("c", Topic::State, 0);
+    assert_eq!(
+        count_between(&c0, t_cut + 0.5, t_restore),
+        0,
+        "snake 0 reached c during the cut"
+    );
+    let b1 = s("b", Topic::State, 1);
+    assert!(
+        count_between(&b1, t_cut, t_restore) as f64 > 40.0 * CUT.as_secs_f64(),
+        "snake 1 stopped reaching b during the cut"
+    );
+
+    // No duplicates: every stream's seq rises strictly, bridged ones included.
+    for (h, n) in [("a", 0), ("b", 0), ("b", 1), ("c", 0), ("c", 1)] {
+        assert_rising(&format!("{h} state/{n}"), &s(h, Topic::State, n));
+    }
+    // The bridged samples are the origin's, header and all.
+    let origin: BTreeMap<u64, u64> = state_a.recs.iter().map(|r| (r.seq, r.origin_ns)).collect();
+    for r in &c0.recs {
+        assert_eq!(
+            origin.get(&r.seq),
+            Some(&r.origin_ns),
+            "c's snake-0 seq {} is not a's",
+            r.seq
+        );
+    }
+    let lost_in_cut = c0.stats.lost;
+    // One request, one answer, one path each way, though the link went down and queries
+    // re-sent the last of each after it came back.
+    let reqs_b = s("b", Topic::PlanRequest, 0);
+    let paths_b = s("b", Topic::Path, 0);
+    let paths_a = s("a", Topic::Path, 0);
+    for id in [1, 2] {
+        let n = reqs_b.recs.iter().filter(|r| r.tag == id).count();
+        assert_eq!(n, 1, "plan request {id} at b: {:?}", reqs_b.recs);
+        for (h, st) in [("b", &paths_b), ("a", &paths_a)] {
+            let n = st.recs.iter().filter(|r| is_path(r, id)).count();
+            assert_eq!(n, 1, "paths for {id} at {h}: {:?}", st.recs);
+        }
+    }
+    assert_eq!(paths_a.stats.duplicated + paths_a.stats.out_of_order, 0);
+    // The bridges counted what they held back, and refused nothing.
+    for (h, ps) in [("a", &ps_a_back), ("c", &ps_c_back)] {
+        assert_eq!(ps["bridges"][0]["refused"], 0, "{h}: {ps}");
+        assert_eq!(role_state(ps, "bridge"), "ready", "{h} after the cut: {ps}");
+    }
+
+    for mut p in ups {
+        let status = p.interrupt_and_wait(Duration::from_secs(15));
+        assert!(
+            status.is_some_and(|s| s.success()),
+            "{} did not stop cleanly\n{}",
+            p.name,
+            logs()
+        );
+    }
+    drop(requester);
+    for p in &prefixes {
+        cleanup_prefix(p);
+        let left = leftover_files(p);
+        assert!(
+            left.is_empty(),
+            "iceoryx2 files of {p} left behind: {left:?}"
+        );
+    }
+    eprintln!(
+        "bridge e2e: bridges connected {connect_s:.2} s after ready; plan a→b→a {:.0} ms; \
+         after a {:.0} s cut, snake 0 back at c in {reconnect_s:.2} s, path 2 at a {:.2} s after the restore; \
+         {lost_in_cut} of snake 0's state lost at c during the cut; a's bridge dropped {} duplicate(s); test {:.1} s",
+        plan_round_trip_s * 1e3,
+        CUT.as_secs_f64(),
+        path2.t - t_restore,
+        ps_a_back["bridges"][0]["duplicates"],
+        started.elapsed().as_secs_f64()
+    );
+    // Kept on a failure, with the three pipelines' logs.
+    let _ = std::fs::remove_dir_all(&dir);
+}
