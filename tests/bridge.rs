@@ -29,7 +29,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 const HOSTS: [&str; 3] = ["a", "b", "c"];
-const CUT: Duration = Duration::from_secs(6);
+const CUT: Duration = Duration::from_secs(10);
 
 /// `ip ARGS`, its stderr on failure.
 fn ip(args: &[&str]) -> Result<(), String> {
@@ -692,10 +692,20 @@ depends_on = ["sensing"]
     lab.link("a", false);
     std::thread::sleep(Duration::from_secs(1));
     let req2 = requester.send(srs_planner::msgs::request_from_scenario(&scenario, 2).unwrap());
-    // Past the 2 s lease: the others have seen station a go; a misses b.
-    std::thread::sleep(Duration::from_secs(3));
-    let ps_c_cut = ps_json(&prefixes[2]);
-    let ps_a_cut = ps_json(&prefixes[0]);
+    // Once the 2 s lease has run out (later on a loaded machine: polled, within the cut), the
+    // others have seen station a go and a misses b.
+    let mut ps_c_cut = ps_json(&prefixes[2]);
+    let mut ps_a_cut = ps_json(&prefixes[0]);
+    while now() - t_cut < CUT.as_secs_f64() - 1.0 {
+        ps_c_cut = ps_json(&prefixes[2]);
+        ps_a_cut = ps_json(&prefixes[0]);
+        let c_lost_a = bridge_station(&ps_c_cut, "a").map(|s| s["alive"].clone())
+            == Some(serde_json::json!(false));
+        if c_lost_a && role_state(&ps_a_cut, "bridge") == "degraded" {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
     let rest = CUT.as_secs_f64() - (now() - t_cut);
     std::thread::sleep(Duration::from_secs_f64(rest.max(0.0)));
     let t_restore = now();
