@@ -31,25 +31,6 @@ fn root() -> PathBuf {
         .unwrap()
 }
 
-/// The value of `key=` on a log line, as a number.
-fn field(line: &str, key: &str) -> Option<f64> {
-    let at = line.find(&format!(" {key}="))? + key.len() + 2;
-    let v: String = line[at..]
-        .chars()
-        .take_while(|c| c.is_ascii_digit() || *c == '.' || *c == '-')
-        .collect();
-    v.parse().ok()
-}
-
-fn log_lines(log: &Path, role: &str, message: &str) -> Vec<String> {
-    std::fs::read_to_string(log)
-        .unwrap_or_default()
-        .lines()
-        .filter(|l| l.trim_start().starts_with(&format!("{role} |")) && l.contains(message))
-        .map(str::to_owned)
-        .collect()
-}
-
 /// `srs ps --json` of a pipeline; `None` while its launcher does not answer (yet).
 fn try_ps(prefix: &str) -> Option<serde_json::Value> {
     let out = run(&mut srs(prefix, &["ps", "--json"]), Duration::from_secs(30));

@@ -13,25 +13,6 @@ fn f(v: &serde_json::Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
 }
 
-/// The value of `key=` on a log line, as a number.
-fn field(line: &str, key: &str) -> Option<f64> {
-    let at = line.find(&format!(" {key}="))? + key.len() + 2;
-    let v: String = line[at..]
-        .chars()
-        .take_while(|c| c.is_ascii_digit() || *c == '.' || *c == '-')
-        .collect();
-    v.parse().ok()
-}
-
-fn log_lines(log: &Path, role: &str, message: &str) -> Vec<String> {
-    std::fs::read_to_string(log)
-        .unwrap_or_default()
-        .lines()
-        .filter(|l| l.trim_start().starts_with(&format!("{role} |")) && l.contains(message))
-        .map(str::to_owned)
-        .collect()
-}
-
 /// Polls the log until a `role` line with `message` beyond the first `skip` appears.
 fn wait_log(log: &Path, role: &str, message: &str, skip: usize, secs: u64) -> String {
     wait_for(Duration::from_secs(secs), || {

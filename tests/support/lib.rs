@@ -220,6 +220,26 @@ pub fn last(prefix: &str, topic: &str) -> serde_json::Value {
     try_last(prefix, topic).unwrap_or_else(|| panic!("no {topic} message"))
 }
 
+/// The value of `key=` on a log line, as a number.
+pub fn field(line: &str, key: &str) -> Option<f64> {
+    let at = line.find(&format!(" {key}="))? + key.len() + 2;
+    let v: String = line[at..]
+        .chars()
+        .take_while(|c| c.is_ascii_digit() || *c == '.' || *c == '-')
+        .collect();
+    v.parse().ok()
+}
+
+/// The lines of a pipeline log (see [`launch_logged`]) from `role` that contain `message`.
+pub fn log_lines(log: &Path, role: &str, message: &str) -> Vec<String> {
+    std::fs::read_to_string(log)
+        .unwrap_or_default()
+        .lines()
+        .filter(|l| l.trim_start().starts_with(&format!("{role} |")) && l.contains(message))
+        .map(str::to_owned)
+        .collect()
+}
+
 /// Lines of stdout parsed as JSON (non-JSON lines are skipped).
 pub fn json_lines(out: &Output) -> Vec<serde_json::Value> {
     String::from_utf8_lossy(&out.stdout)

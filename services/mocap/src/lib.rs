@@ -19,6 +19,17 @@ pub mod config;
 pub mod mapping;
 pub mod server;
 
+/// A `recv_from` error that costs nothing but the call: an ICMP error for an earlier send (the
+/// peer not up yet) or a signal. The NatNet client and the sim's server both skip these.
+pub fn transient_recv_error(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        std::io::ErrorKind::Interrupted
+            | std::io::ErrorKind::ConnectionRefused
+            | std::io::ErrorKind::ConnectionReset
+    )
+}
+
 pub use client::{Action, Client, ClientError, Health, Note, Received, Stats, TimeBase};
 pub use config::{AxisMap, ConfigError, MocapConfig};
 pub use server::{Dest, NatNetServer, SceneSnake, ServerSetup, Shot};

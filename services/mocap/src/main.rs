@@ -185,15 +185,7 @@ fn main() -> Result<()> {
                 let (n, from) = match sock.recv_from(&mut buf) {
                     Ok(r) => r,
                     Err(e) if e.kind() == ErrorKind::WouldBlock => break,
-                    // An ICMP error for an earlier send (server not up yet), or a signal.
-                    Err(e)
-                        if matches!(
-                            e.kind(),
-                            ErrorKind::Interrupted
-                                | ErrorKind::ConnectionRefused
-                                | ErrorKind::ConnectionReset
-                        ) =>
-                    {
+                    Err(e) if srs_mocap::transient_recv_error(&e) => {
                         continue;
                     }
                     Err(e) => {

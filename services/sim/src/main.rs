@@ -101,7 +101,7 @@ struct Snake {
     id: u16,
     sim: Sim,
     checkpoint: Checkpoint,
-    next_checkpoint: f64,
+    next_checkpoint: Instant,
     telemetry: Pub<Telemetry>,
     /// None when motion capture goes out over NatNet.
     mocap: Option<Pub<MocapFrame>>,
@@ -225,7 +225,7 @@ fn main() -> Result<()> {
             id,
             sim,
             checkpoint,
-            next_checkpoint: 0.0,
+            next_checkpoint: Instant::now(),
             telemetry: shell.publisher_for(id)?,
             mocap: if args.natnet.natnet.is_some() {
                 None
@@ -302,24 +302,30 @@ fn main() -> Result<()> {
                         (None, None) => {}
                     }
                 }
-                if t + 1e-9 >= s.next_checkpoint {
-                    // 20 Hz of sim time: a restart puts the snake back within a few cm.
-                    s.next_checkpoint += 0.05;
-                    let p = s.sim.pose();
-                    let c = SimCheckpoint {
-                        x: p.x,
-                        y: p.y,
-                        theta: p.theta,
-                        stamp_ns: stamp,
-                    };
-                    if let Err(e) = s.checkpoint.save(&c) {
-                        ctx.report_error(&e);
-                    }
-                }
                 if t + 1e-9 >= s.next_telemetry {
                     s.next_telemetry += tel_period;
                     let tel = telemetry(&mut s.sim, s.id, s.cmd_seq)?;
                     s.telemetry.send_at(tel, stamp)?;
+                }
+            }
+            // Outside the step loop and on the wall clock: a run as fast as the CPU allows must
+            // not write a file per 50 ms of sim time. 20 Hz puts a restarted snake back within
+            // a few cm.
+            if ctx.now >= s.next_checkpoint {
+                s.next_checkpoint = ctx.now + Duration::from_millis(50);
+                let p = s.sim.pose();
+                let c = SimCheckpoint {
+                    x: p.x,
+                    y: p.y,
+                    theta: p.theta,
+                    stamp_ns: if realtime {
+                        now_ns()
+                    } else {
+                        epoch_ns + (s.sim.time() * 1e9) as u64
+                    },
+                };
+                if let Err(e) = s.checkpoint.save(&c) {
+                    ctx.report_error(&e);
                 }
             }
         }

@@ -120,14 +120,7 @@ impl NatNetLink {
             let (n, from) = match self.command.recv_from(&mut self.buf) {
                 Ok(r) => r,
                 Err(e) if e.kind() == ErrorKind::WouldBlock => return,
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        ErrorKind::Interrupted
-                            | ErrorKind::ConnectionRefused
-                            | ErrorKind::ConnectionReset
-                    ) =>
-                {
+                Err(e) if srs_mocap::transient_recv_error(&e) => {
                     continue;
                 }
                 Err(e) => {
