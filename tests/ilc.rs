@@ -29,17 +29,23 @@ fn ilc_process_learns_and_the_snake_goes_straight() {
         duties.iter().any(|d| *d < 0.99),
         "the ILC never moved a duty off 1: {duties:?}"
     );
-    // Straight: heading change per metre over the next stretch (open loop: about 0.24 rad/m).
+    // Straight: heading change per metre over the next 4 s of sim time (open loop: about
+    // 0.24 rad/m). Sim time, not wall time: a loaded machine runs the sim slower than 4×.
     let a = last(&prefix, "state");
-    std::thread::sleep(Duration::from_secs(2));
-    let b = last(&prefix, "state");
+    let stamp = |s: &serde_json::Value| s["header"]["stamp_ns"].as_u64().unwrap();
+    let b = wait_for(Duration::from_secs(60), || {
+        let b = try_last(&prefix, "state")?;
+        (stamp(&b) >= stamp(&a) + 4_000_000_000).then_some(b)
+    })
+    .expect("the sim did not advance 4 s");
     let (pa, pb) = (&a["pose"], &b["pose"]);
     let dist = ((pb[0].as_f64().unwrap() - pa[0].as_f64().unwrap()).powi(2)
         + (pb[1].as_f64().unwrap() - pa[1].as_f64().unwrap()).powi(2))
     .sqrt();
     let mut turn = pb[2].as_f64().unwrap() - pa[2].as_f64().unwrap();
     turn = (turn + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-    assert!(dist > 0.3, "moved only {dist} m in 2 s at 4× real time");
+    let secs = (stamp(&b) - stamp(&a)) as f64 * 1e-9;
+    assert!(dist > 0.15, "moved only {dist} m in {secs:.1} s of sim time");
     assert!(
         turn.abs() / dist < 0.1,
         "heading drift {} rad/m under ILC",
