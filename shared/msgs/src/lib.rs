@@ -66,6 +66,20 @@ pub trait Message:
     fn zeroed() -> Self;
 }
 
+/// A payload of which every bit pattern is a valid value: integers, floats and arrays of them,
+/// no `bool`, `char`, enum or reference. A publisher may then fill a loaned shared-memory sample
+/// in place, touching only the fields it sets (the zero-copy send of large payloads), because
+/// whatever bytes the sample held before already form a valid message.
+///
+/// # Safety
+/// Implement only for `#[repr(C)]` types whose every field, recursively, accepts any bits.
+pub unsafe trait Plain: Message {}
+
+// SAFETY: `Header`, u8/u16/u32/u64, f32/f64 and arrays of them (see the layouts pinned below).
+unsafe impl Plain for Telemetry {}
+// SAFETY: as above; `enable` and `controller` are u8 codes, not Rust enums.
+unsafe impl Plain for GaitCommand {}
+
 /// The iceoryx2 type name of a payload, as other processes must declare it.
 pub fn type_name_of<M: iceoryx2::prelude::ZeroCopySend>() -> &'static str {
     // SAFETY: `type_name` is unsafe only because a wrong override breaks cross-process identity;

@@ -7,10 +7,14 @@
 //! * `poll`: the step runs in a loop, sleeping `--poll-interval-us` between passes (0 = spin).
 //!   Cheapest hop (well under 1 µs) but burns a core while spinning.
 //! * `event`: publishers also notify an event service of the same topic and the loop sleeps in an
-//!   iceoryx2 WaitSet until a notification, a tick or the heartbeat is due. Costs a wake-up
-//!   (tens of µs on this VM) per hop and no CPU while idle.
+//!   iceoryx2 WaitSet until a notification, or a timerfd armed for the next tick, heartbeat or
+//!   asked-for wake-up (to the nanosecond; the WaitSet's own timeout is whole milliseconds).
+//!   Costs a wake-up (tens of µs on this VM) per hop and no CPU while idle.
 //!
-//! `cargo bench -p srs-runtime --bench hop` measures both.
+//! Large payloads go without a copy: [`Pub::send_in_place`] fills the loaned shared-memory
+//! sample and [`Sub::recv_ref`] reads it where it lies.
+//!
+//! `cargo bench -p srs-loadgen --bench hop` and `srs loadtest` measure both modes.
 
 mod args;
 mod checkpoint;
@@ -18,13 +22,15 @@ mod cleanup;
 mod clock;
 mod ports;
 mod shell;
+mod waitset;
 
 pub use args::{ClockMode, CommonArgs, LogFormat, WaitMode};
 pub use checkpoint::{Checkpoint, remove_checkpoints};
 pub use cleanup::{cleanup_dead_nodes, cleanup_prefix};
 pub use clock::now_ns;
-pub use ports::{Pub, Sub, SubStats, iox_config, open_pubsub};
+pub use ports::{Pub, Received, Sub, SubStats, iox_config, open_pubsub};
 pub use shell::{Ctx, Flow, Shell, init_tracing};
+pub use waitset::Attached;
 
 /// Re-exported so role crates name one dependency for the contracts.
 pub use srs_msgs as msgs;

@@ -8,8 +8,10 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
-use srs_msgs::{Message, Topic};
+use srs_msgs::{Header, Message, Plain, Topic};
 use std::cell::Cell;
 use std::rc::Rc;
 
@@ -154,21 +156,50 @@ impl<M: Message> Pub<M> {
     }
 
     /// Publishes `msg` with the given stamp (sim time in a faster-than-real-time run).
-    pub fn send_at(&mut self, mut msg: M, stamp_ns: u64) -> Result<u64> {
+    pub fn send_at(&mut self, msg: M, stamp_ns: u64) -> Result<u64> {
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| anyhow!("loaning a sample on {}: {e:?}", M::TOPIC))?;
+        let mut sample = sample.write_payload(msg);
+        self.stamp(sample.payload_mut().header_mut(), stamp_ns);
+        self.deliver(sample)
+    }
+
+    /// Publishes a message written in place in the loaned shared-memory sample, stamped now:
+    /// nothing of the payload is copied, so a megabyte costs what a header does. `fill` sees
+    /// the bytes an earlier message of this service left in the sample (or zeros) and must set
+    /// every field the receivers read; the header is set here, after `fill`.
+    pub fn send_in_place(&mut self, fill: impl FnOnce(&mut M)) -> Result<u64>
+    where
+        M: Plain,
+    {
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| anyhow!("loaning a sample on {}: {e:?}", M::TOPIC))?;
+        // SAFETY: the sample lies in the service's shared-memory segment, whose bytes are zero
+        // from the OS or left by an earlier `M`; as `M: Plain`, any bytes are a valid `M`.
+        let mut sample = unsafe { sample.assume_init() };
+        let msg = sample.payload_mut();
+        msg.header_mut().origin_ns = 0;
+        fill(msg);
+        self.stamp(msg.header_mut(), now_ns());
+        self.deliver(sample)
+    }
+
+    fn stamp(&mut self, h: &mut Header, stamp_ns: u64) {
         self.seq += 1;
-        let h = msg.header_mut();
         h.snake = self.snake;
         h.seq = self.seq;
         h.stamp_ns = stamp_ns;
         if h.origin_ns == 0 {
             h.origin_ns = stamp_ns;
         }
-        let sample = self
-            .publisher
-            .loan_uninit()
-            .map_err(|e| anyhow!("loaning a sample on {}: {e:?}", M::TOPIC))?;
+    }
+
+    fn deliver(&mut self, sample: SampleMut<ipc::Service, M, ()>) -> Result<u64> {
         sample
-            .write_payload(msg)
             .send()
             .map_err(|e| anyhow!("sending on {}: {e:?}", M::TOPIC))?;
         if let Some(n) = &self.notifier {
@@ -210,9 +241,21 @@ pub struct Sub<M: Message> {
     last_seq: Vec<(UniquePublisherIdKey, u64)>,
     stats: SubStats,
     counters: Rc<Counters>,
+    /// Position of its listener among the shell's, in event mode.
+    wake_index: Option<usize>,
 }
 
 type UniquePublisherIdKey = iceoryx2::identifiers::UniquePublisherId;
+
+/// A received sample, in place in shared memory.
+pub struct Received<M: Message>(Sample<ipc::Service, M, ()>);
+
+impl<M: Message> core::ops::Deref for Received<M> {
+    type Target = M;
+    fn deref(&self) -> &M {
+        self.0.payload()
+    }
+}
 
 impl<M: Message> Sub<M> {
     /// A subscriber outside a shell (tools such as `srs echo`), without event wake-ups.
@@ -254,13 +297,20 @@ impl<M: Message> Sub<M> {
                 last_seq: Vec::new(),
                 stats: SubStats::default(),
                 counters,
+                wake_index: None,
             },
             listener,
         ))
     }
 
-    /// The next sample, if any.
+    /// The next sample, if any, copied out.
     pub fn recv(&mut self) -> Result<Option<M>> {
+        Ok(self.recv_ref()?.map(|s| *s))
+    }
+
+    /// The next sample, if any, read in place in shared memory (no copy of the payload); the
+    /// publisher's chunk returns to it when the `Received` is dropped.
+    pub fn recv_ref(&mut self) -> Result<Option<Received<M>>> {
         let Some(sample) = self
             .subscriber
             .receive()
@@ -268,9 +318,8 @@ impl<M: Message> Sub<M> {
         else {
             return Ok(None);
         };
-        let msg = *sample.payload();
-        self.account(sample.origin(), msg.header().seq);
-        Ok(Some(msg))
+        self.account(sample.origin(), sample.payload().header().seq);
+        Ok(Some(Received(sample)))
     }
 
     /// Drains the queue and returns the newest sample, if any arrived.
@@ -305,5 +354,13 @@ impl<M: Message> Sub<M> {
 
     pub fn stats(&self) -> SubStats {
         self.stats
+    }
+
+    pub(crate) fn set_wake_index(&mut self, k: usize) {
+        self.wake_index = Some(k);
+    }
+
+    pub(crate) fn wake_index(&self) -> Option<usize> {
+        self.wake_index
     }
 }

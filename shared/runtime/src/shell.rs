@@ -3,11 +3,14 @@
 use crate::args::{CommonArgs, LogFormat, WaitMode};
 use crate::clock::now_ns;
 use crate::ports::{Counters, Pub, Refresh, Sub, iox_config};
+use crate::waitset::Attached;
 use anyhow::{Context, Result, anyhow};
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
+use iceoryx2_bb_posix::file_descriptor::{FileDescriptor, FileDescriptorBased};
+use iceoryx2_bb_posix::file_descriptor_set::SynchronousMultiplexing;
 use srs_msgs::{FixedStr, Heartbeat, Message, RoleState};
 use std::cell::RefCell;
 use std::rc::Rc;
@@ -59,6 +62,11 @@ pub struct Shell {
     /// A termination request seen before the loop started (see `signal_flag`).
     stop_requested: bool,
     refresh: RefCell<Vec<Refresh>>,
+    /// Event mode: the pass number at which each listener last fired (see `Ctx::has_news`).
+    fired_at: Vec<u64>,
+    passes: u64,
+    /// Whether every subscriber is to be looked at on this pass.
+    sweep: bool,
 }
 
 /// What the step closure sees of the shell on each pass.
@@ -84,6 +92,19 @@ impl Ctx<'_> {
     pub fn now_ns(&self) -> u64 {
         now_ns()
     }
+    /// Whether `sub` may have messages on this pass: in event mode, false while its listener has
+    /// not fired since the last pass, so a relay for hundreds of snakes drains only the topics
+    /// that woke it. Always true in poll mode, for a subscriber without a listener, and on the
+    /// heartbeat's pass once every 100 ms (history handed to a late joiner comes without a
+    /// notification).
+    pub fn has_news<M: Message>(&self, sub: &Sub<M>) -> bool {
+        let s = &*self.shell;
+        s.sweep
+            || sub
+                .wake_index()
+                .is_none_or(|k| s.fired_at.get(k).is_none_or(|&p| p == s.passes))
+    }
+
     /// Asks for the next pass no later than `at` (sooner than the tick), e.g. the next send time
     /// of a schedule.
     pub fn wake_at(&mut self, at: Instant) {
@@ -132,6 +153,9 @@ impl Shell {
             tick: HEARTBEAT_PERIOD,
             stop_requested: false,
             refresh: RefCell::new(Vec::new()),
+            fired_at: Vec::new(),
+            passes: 0,
+            sweep: true,
         })
     }
 
@@ -182,13 +206,16 @@ impl Shell {
 
     /// A subscriber whose arrivals wake the loop in event mode.
     pub fn subscriber_for<M: Message>(&mut self, snake: u16) -> Result<Sub<M>> {
-        let (sub, listener) = Sub::with_listener(
+        let (mut sub, listener) = Sub::with_listener(
             &self.node,
             snake,
             self.args.wait == WaitMode::Event,
             Rc::clone(&self.counters),
         )?;
-        self.listeners.extend(listener);
+        if let Some(l) = listener {
+            sub.set_wake_index(self.listeners.len());
+            self.listeners.push(l);
+        }
         Ok(sub)
     }
 
@@ -251,6 +278,7 @@ impl Shell {
         F: FnMut(&mut Ctx<'_>) -> Result<Flow>,
     {
         let now = Instant::now();
+        self.sweep = self.args.wait == WaitMode::Poll || self.passes == 0 || now >= *next_hb;
         let mut ctx = Ctx {
             shell: self,
             now,
@@ -273,7 +301,8 @@ impl Shell {
         let interval = self.args.poll_interval();
         let mut next_signal_check = Instant::now();
         loop {
-            if self.pass(step, next_hb)?.0 == Flow::Stop {
+            let (flow, deadline) = self.pass(step, next_hb)?;
+            if flow == Flow::Stop {
                 return Ok(());
             }
             if interval.is_zero() {
@@ -286,8 +315,12 @@ impl Shell {
                     next_signal_check = now + Duration::from_millis(1);
                 }
                 std::hint::spin_loop();
-            } else if terminated(self.node.wait(interval)) {
-                return Ok(());
+            } else {
+                // A wake-up asked for (a send time) sooner than the poll interval is kept.
+                let sleep = interval.min(deadline.saturating_duration_since(Instant::now()));
+                if terminated(self.node.wait(sleep)) {
+                    return Ok(());
+                }
             }
         }
     }
@@ -300,36 +333,36 @@ impl Shell {
         let waitset = WaitSetBuilder::new()
             .create::<ipc::Service>()
             .map_err(|e| anyhow!("creating the WaitSet: {e:?}"))?;
-        let _guards = listeners
-            .iter()
-            .map(|l| {
-                waitset
-                    .attach_notification(l)
-                    .map_err(|e| anyhow!("attaching a listener to the WaitSet: {e:?}"))
-            })
-            .collect::<Result<Vec<_>>>()?;
+        // The WaitSet's own timeout is whole milliseconds (epoll), rounded up: a source due in
+        // 0.3 ms would send 0.7 ms late. A timerfd armed to the nanosecond wakes it on time.
+        let timer = WakeTimer::new()?;
+        let _timer_guard = waitset
+            .attach_notification(&timer)
+            .map_err(|e| anyhow!("attaching the wake timer to the WaitSet: {e:?}"))?;
+        let attached = Attached::new(&waitset, &listeners)?;
+        self.fired_at = vec![0; listeners.len()];
+        let mut fired = Vec::new();
         loop {
             let (flow, deadline) = self.pass(step, next_hb)?;
             if flow == Flow::Stop {
                 return Ok(());
             }
-            let timeout = deadline.saturating_duration_since(Instant::now());
-            let drain = |_id: WaitSetAttachmentId<ipc::Service>| CallbackProgression::Continue;
-            let res = if listeners.is_empty() {
-                // Nothing to listen to (a pure source): sleep, still answering signals.
-                if terminated(self.node.wait(timeout)) {
-                    WaitSetRunResult::TerminationRequest
-                } else {
-                    WaitSetRunResult::AllEventsHandled
-                }
-            } else {
-                waitset
-                    .wait_and_process_once_with_timeout(drain, timeout)
-                    .map_err(|e| anyhow!("waiting on the WaitSet: {e:?}"))?
-            };
+            timer.arm(deadline.saturating_duration_since(Instant::now()))?;
+            fired.clear();
+            let res = waitset
+                .wait_and_process_once(|id| {
+                    fired.push(id);
+                    CallbackProgression::Continue
+                })
+                .map_err(|e| anyhow!("waiting on the WaitSet: {e:?}"))?;
             // The WaitSet is level-triggered: consume the notifications or it wakes at once again.
-            for l in &listeners {
-                let _ = l.try_wait(|_| {});
+            // (The timer needs no read: arming it again resets its expiry count.)
+            self.passes += 1;
+            for id in &fired {
+                if let Some(k) = attached.listener(id) {
+                    let _ = listeners[k].try_wait(|_| {});
+                    self.fired_at[k] = self.passes;
+                }
             }
             // An `Interrupt` is any other signal (a fault-injection SIGUSR1, a SIGCHLD): go on;
             // a SIGINT/SIGTERM behind it is seen by the next wait, which checks first.
@@ -339,6 +372,65 @@ impl Shell {
         }
     }
 }
+
+/// A non-blocking CLOCK_MONOTONIC timerfd, the WaitSet's nanosecond alarm clock.
+#[derive(Debug)]
+struct WakeTimer {
+    fd: FileDescriptor,
+}
+
+impl WakeTimer {
+    fn new() -> Result<Self> {
+        // SAFETY: plain syscall; the descriptor is owned (and closed) by `FileDescriptor`.
+        let raw = unsafe {
+            libc::timerfd_create(
+                libc::CLOCK_MONOTONIC,
+                libc::TFD_NONBLOCK | libc::TFD_CLOEXEC,
+            )
+        };
+        let fd = FileDescriptor::new(raw)
+            .ok_or_else(|| anyhow!("timerfd_create: {}", std::io::Error::last_os_error()))?;
+        Ok(Self { fd })
+    }
+
+    /// Fires once, `after` from now (at once for zero).
+    fn arm(&self, after: Duration) -> Result<()> {
+        // A zero it_value disarms: the earliest expiry is 1 ns.
+        let after = after.max(Duration::from_nanos(1));
+        let spec = libc::itimerspec {
+            it_interval: libc::timespec {
+                tv_sec: 0,
+                tv_nsec: 0,
+            },
+            it_value: libc::timespec {
+                tv_sec: after.as_secs() as libc::time_t,
+                tv_nsec: after.subsec_nanos() as libc::c_long,
+            },
+        };
+        // SAFETY: our descriptor; `spec` outlives the call; the old value is not asked for.
+        let rc = unsafe { libc::timerfd_settime(self.raw(), 0, &spec, std::ptr::null_mut()) };
+        if rc != 0 {
+            return Err(anyhow!(
+                "timerfd_settime: {}",
+                std::io::Error::last_os_error()
+            ));
+        }
+        Ok(())
+    }
+
+    fn raw(&self) -> i32 {
+        // SAFETY: the handle is only passed to syscalls while `self` owns it.
+        unsafe { self.fd.native_handle() }
+    }
+}
+
+impl FileDescriptorBased for WakeTimer {
+    fn file_descriptor(&self) -> &FileDescriptor {
+        &self.fd
+    }
+}
+
+impl SynchronousMultiplexing for WakeTimer {}
 
 /// Only SIGINT/SIGTERM end the loop. iceoryx2 reports any other signal that cuts a sleep short
 /// as `Interrupt`, and checks for a termination request before every sleep.

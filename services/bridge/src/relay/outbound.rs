@@ -18,7 +18,7 @@ use srs_bridge::envelope::bytes_of;
 use srs_bridge::keys::{Direction, out_port_name, parse_port_name};
 use srs_bridge::{Envelope, Layout, OutRoute, with_topic_type};
 use srs_runtime::msgs::{Message, Topic};
-use srs_runtime::{WaitMode, open_pubsub};
+use srs_runtime::{Attached, WaitMode, open_pubsub};
 use std::collections::HashMap;
 use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
@@ -275,19 +275,7 @@ pub fn run(
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .map_err(|e| anyhow!("creating the WaitSet: {e:?}"))?;
-    let guards = listeners
-        .iter()
-        .map(|l| {
-            waitset
-                .attach_notification(l)
-                .map_err(|e| anyhow!("attaching a listener: {e:?}"))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    let index: HashMap<WaitSetAttachmentId<ipc::Service>, usize> = guards
-        .iter()
-        .enumerate()
-        .map(|(k, g)| (WaitSetAttachmentId::from_guard(g), k))
-        .collect();
+    let attached = Attached::new(&waitset, &listeners)?;
     let mut next_sweep = Instant::now();
     while !shared.stopping() {
         if queryable.is_none()
@@ -324,7 +312,7 @@ pub fn run(
             let res = waitset
                 .wait_and_process_once_with_timeout(
                     |id| {
-                        if let Some(&k) = index.get(&id) {
+                        if let Some(k) = attached.listener(&id) {
                             let _ = listeners[k].try_wait(|_| {});
                             if let Err(e) = ports[k].drain(&mut cx) {
                                 failure = Some(e);

@@ -1,0 +1,127 @@
+//! The zero-copy ports and the event loop's wake-ups, each test in its own prefix.
+
+use srs_runtime::msgs::Telemetry;
+use srs_runtime::{CommonArgs, Flow, Shell, WaitMode, cleanup_prefix};
+use std::time::{Duration, Instant};
+
+fn args(tag: &str, wait: WaitMode) -> CommonArgs {
+    CommonArgs {
+        prefix: format!("rt_ports_{tag}_{}_", std::process::id()),
+        wait,
+        ..CommonArgs::default()
+    }
+}
+
+#[test]
+fn a_message_written_in_place_is_read_in_place() {
+    let a = args("inplace", WaitMode::Poll);
+    let mut shell = Shell::new("test", "inplace", &a).unwrap();
+    let mut sub = shell.subscriber::<Telemetry>().unwrap();
+    let mut publ = shell.publisher::<Telemetry>().unwrap();
+    publ.send_in_place(|t| {
+        t.n_modules = 4;
+        t.angle[0] = 0.5;
+        t.header.origin_ns = 123;
+    })
+    .unwrap();
+    // Without an origin of its own the message is its own origin, as with `send`.
+    publ.send_in_place(|t| t.n_modules = 2).unwrap();
+    let first = sub.recv_ref().unwrap().expect("the first message");
+    assert_eq!((first.n_modules, first.angle[0]), (4, 0.5));
+    assert_eq!((first.header.seq, first.header.origin_ns), (1, 123));
+    drop(first);
+    let second = sub.recv_ref().unwrap().expect("the second message");
+    assert_eq!((second.n_modules, second.header.seq), (2, 2));
+    assert_eq!(second.header.origin_ns, second.header.stamp_ns);
+    drop(second);
+    assert!(sub.recv_ref().unwrap().is_none());
+    let s = sub.stats();
+    assert_eq!((s.received, s.lost, s.publishers), (2, 0, 1));
+    drop((sub, publ, shell));
+    cleanup_prefix(&a.prefix);
+}
+
+/// Asked-for wake-ups come no earlier than asked (the timer cannot fire early), and once they
+/// stop, neither the timer nor a consumed notification keeps the level-triggered WaitSet awake.
+#[test]
+fn the_event_loop_wakes_when_asked_and_otherwise_sleeps() {
+    let a = args("wake", WaitMode::Event);
+    let mut shell = Shell::new("test", "wake", &a).unwrap();
+    let _sub = shell.subscriber::<Telemetry>().unwrap();
+    let mut publ = shell.publisher::<Telemetry>().unwrap();
+    let start = Instant::now();
+    let mut asked: Option<Instant> = None;
+    let (mut early, mut timed, mut idle_passes) = (0, 0, 0);
+    let mut sent = false;
+    shell
+        .run(|ctx| {
+            let t = ctx.now.duration_since(start);
+            if let Some(at) = asked.take() {
+                if ctx.now < at {
+                    early += 1;
+                }
+                timed += 1;
+            }
+            if timed < 20 {
+                // 1.5 ms: a millisecond-rounding timeout would come at 2 ms, this one on time.
+                let at = ctx.now + Duration::from_micros(1500);
+                asked = Some(at);
+                ctx.wake_at(at);
+            } else if !sent {
+                // One notification for the loop to consume; then only the 100 ms tick is due.
+                publ.send(Telemetry::new(0, 4)?)?;
+                sent = true;
+            } else {
+                idle_passes += 1;
+            }
+            let done = idle_passes >= 3 || t > Duration::from_secs(10);
+            Ok(if done { Flow::Stop } else { Flow::Continue })
+        })
+        .unwrap();
+    let elapsed = start.elapsed();
+    assert_eq!(early, 0, "a pass came before the time it asked for");
+    assert_eq!(timed, 20);
+    // Three idle passes are the notification's wake and two ticks (≥ 100 ms apart); a loop that
+    // spun on an unconsumed event would have had them all at once.
+    assert!(
+        elapsed >= Duration::from_millis(150),
+        "idle passes came at once: {elapsed:?}"
+    );
+    cleanup_prefix(&a.prefix);
+}
+
+/// In event mode a pass tells which subscribers woke it; in poll mode every one may have news.
+#[test]
+fn a_pass_knows_which_subscribers_woke_it() {
+    for wait in [WaitMode::Event, WaitMode::Poll] {
+        let a = args(&format!("news_{}", wait.as_str()), wait);
+        let mut shell = Shell::new("test", "news", &a).unwrap();
+        let mut quiet = shell.subscriber_for::<Telemetry>(0).unwrap();
+        let mut busy = shell.subscriber_for::<Telemetry>(1).unwrap();
+        let mut publ = shell.publisher_for::<Telemetry>(1).unwrap();
+        let mut passes = 0;
+        let mut seen = None;
+        shell
+            .run(|ctx| {
+                passes += 1;
+                if passes == 1 {
+                    publ.send(Telemetry::new(1, 4)?)?;
+                    return Ok(Flow::Continue);
+                }
+                let news = (ctx.has_news(&quiet), ctx.has_news(&busy));
+                let got = (quiet.recv()?.is_some(), busy.recv()?.is_some());
+                seen = Some((news, got));
+                Ok(Flow::Stop)
+            })
+            .unwrap();
+        let (news, got) = seen.expect("a second pass");
+        assert_eq!(got, (false, true), "{wait:?}");
+        let want = if wait == WaitMode::Event {
+            (false, true)
+        } else {
+            (true, true)
+        };
+        assert_eq!(news, want, "{wait:?}");
+        cleanup_prefix(&a.prefix);
+    }
+}
