@@ -63,6 +63,7 @@ fn main() {
                 &rate.to_string(),
                 "--duration",
                 &seconds.to_string(),
+                "--wait-for-peers",
                 "--report",
             ])
             .arg(&src_report)
@@ -91,18 +92,22 @@ fn main() {
     );
     for (label, echo, src) in &rows {
         let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+        let sum = |v: &Value, key: &str| {
+            v.as_array()
+                .map(|a| a.iter().filter_map(|t| t[key].as_u64()).sum::<u64>())
+                .unwrap_or(0)
+        };
         println!(
             "{:<20} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>10.1} {:>7} {:>6}",
             label,
-            f(&echo["telemetry_hop"]["p50_us"]),
-            f(&echo["telemetry_hop"]["p99_us"]),
-            f(&src["command_hop"]["p50_us"]),
-            f(&src["command_hop"]["p99_us"]),
+            f(&echo["hop_transport"]["p50_us"]),
+            f(&echo["hop_transport"]["p99_us"]),
+            f(&src["hop"]["p50_us"]),
+            f(&src["hop"]["p99_us"]),
             f(&src["end_to_end"]["p50_us"]),
             f(&src["end_to_end"]["p99_us"]),
-            src["sent"],
-            echo["telemetry"]["lost"].as_u64().unwrap_or(0)
-                + src["commands"]["lost"].as_u64().unwrap_or(0),
+            sum(&src["sent"], "sent"),
+            sum(&echo["received"], "lost") + sum(&src["received"], "lost"),
         );
     }
     println!("tel = telemetry stamp → echo received; cmd = command stamp → source received;");

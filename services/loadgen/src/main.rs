@@ -1,15 +1,20 @@
-//! `srs-loadgen source`: stands in for the link, sending telemetry on an open-loop schedule and
-//! timing the gait commands that come back. `srs-loadgen echo`: stands in for the controller
-//! chain, answering each telemetry sample with a command that carries its origin stamp.
+//! `srs-loadgen source`: stands in for the link, sending telemetry for one or many snakes on an
+//! open-loop schedule and timing the gait commands that come back. `srs-loadgen echo`: stands in
+//! for the controller chain, answering each telemetry sample with a command that carries its
+//! origin stamp. `srs-loadgen raw-pub` / `raw-sub`: the same load over plain iceoryx2, the
+//! baseline of `srs loadtest`.
+
+mod raw;
+mod roles;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use serde::Serialize;
-use srs_loadgen::{Percentiles, Schedule, histogram, record};
-use srs_runtime::msgs::{GaitCommand, Message, Telemetry};
-use srs_runtime::{CommonArgs, Flow, Shell, SubStats, init_tracing, now_ns};
-use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use srs_loadgen::payload;
+use srs_loadgen::with_payload;
+use srs_runtime::{CommonArgs, init_tracing};
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 
 #[derive(Parser)]
 #[command(version, about)]
@@ -20,176 +25,279 @@ struct Args {
     mode: Mode,
 }
 
+fn size(s: &str) -> Result<usize, String> {
+    payload::parse_size(s).map_err(|e| e.to_string())
+}
+
 #[derive(Subcommand)]
 enum Mode {
     /// Publish telemetry at a constant rate and time the commands that answer it.
     Source {
-        /// Telemetry rate, Hz.
+        /// Telemetry rate per snake, Hz.
         #[arg(long, default_value_t = 60.0)]
         rate: f64,
-        /// Stop after this many seconds (default: run until SIGINT/SIGTERM).
+        /// Send for this many seconds, wait for the last answers, report and exit (default:
+        /// run until SIGINT/SIGTERM).
         #[arg(long)]
         duration: Option<f64>,
         /// Modules reported in each sample.
         #[arg(long, default_value_t = 4)]
         modules: usize,
-        /// Write a JSON report here on exit.
+        /// Snakes served: `--snake`, `--snake`+1, …
+        #[arg(long, default_value_t = 1)]
+        snakes: u16,
+        /// Bytes on the telemetry topic: `telemetry` (the real message) or a load-sample class
+        /// (64, 256, 1K, 4K, 16K, 64K, 256K, 1M).
+        #[arg(long, default_value = "telemetry", value_parser = size)]
+        payload: usize,
+        /// Send every snake's sample at the same instant instead of spreading them over the period.
+        #[arg(long, num_args = 0..=1, default_value_t = false, default_missing_value = "true")]
+        aligned: bool,
+        /// Hold the schedule until every telemetry topic has a subscriber and every command
+        /// topic a publisher.
+        #[arg(long)]
+        wait_for_peers: bool,
+        /// Give up waiting for peers after this many seconds.
+        #[arg(long, default_value_t = 60.0)]
+        peer_timeout: f64,
+        /// Also subscribe to every snake's state (srs/<k>/state), publishing nothing, and time
+        /// the hops inside the controller chain: link → sensing → controller → link.
+        #[arg(long)]
+        tap_state: bool,
+        /// Telemetry of a snake following its gait (gait clock and bending angles move), for a
+        /// real sensing and controller; `--payload telemetry` only.
+        #[arg(long)]
+        gait: bool,
+        /// Write a JSON report here on exit (default: stdout).
         #[arg(long)]
         report: Option<PathBuf>,
+    },
+    /// Run a role binary for snake SNAKE instead of the pipeline's: replaces this process (same
+    /// pid) with `BINARY <these common args, --snake SNAKE> ARGS…`. The launcher starts every
+    /// role with the pipeline's `--snake`, and a load-test pipeline serves many snakes.
+    AsSnake {
+        snake: u16,
+        /// A path, or a name looked up next to this executable, then on PATH.
+        binary: PathBuf,
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
     },
     /// Answer every telemetry sample with a gait command carrying its origin stamp.
     Echo {
-        /// Write a JSON report here on exit.
+        #[arg(long, default_value_t = 1)]
+        snakes: u16,
+        /// What the source sends (see `source --payload`).
+        #[arg(long, default_value = "telemetry", value_parser = size)]
+        payload: usize,
+        /// Write a JSON report here on exit (default: stdout).
+        #[arg(long)]
+        report: Option<PathBuf>,
+    },
+    /// Baseline: plain iceoryx2 publishers at a constant rate (no runtime in between).
+    RawPub {
+        #[arg(long, default_value_t = 1)]
+        services: u64,
+        #[arg(long, default_value_t = 60.0)]
+        rate: f64,
+        #[arg(long, default_value_t = 5.0)]
+        duration: f64,
+        /// Bytes of user data per sample (stamps included), ≥ 32.
+        #[arg(long, default_value = "telemetry", value_parser = size)]
+        payload: usize,
+        #[arg(long)]
+        aligned: bool,
+        #[arg(long, default_value_t = 60.0)]
+        peer_timeout: f64,
+        #[arg(long)]
+        report: Option<PathBuf>,
+    },
+    /// Baseline: plain iceoryx2 subscribers, until SIGINT/SIGTERM.
+    RawSub {
+        #[arg(long, default_value_t = 1)]
+        services: u64,
+        #[arg(long, default_value = "telemetry", value_parser = size)]
+        payload: usize,
         #[arg(long)]
         report: Option<PathBuf>,
     },
 }
 
-#[derive(Serialize)]
-struct StatsJson {
-    received: u64,
-    lost: u64,
-    duplicated: u64,
-    out_of_order: u64,
+/// Writes a process's report to `path` (stdout without one).
+pub(crate) fn write_report<T: serde::Serialize>(path: &Option<PathBuf>, r: &T) -> Result<()> {
+    srs_loadgen::report::write_or_print(path.as_deref(), r)
+        .with_context(|| format!("writing the report to {path:?}"))
 }
 
-impl From<SubStats> for StatsJson {
-    fn from(s: SubStats) -> Self {
-        Self {
-            received: s.received,
-            lost: s.lost,
-            duplicated: s.duplicated,
-            out_of_order: s.out_of_order,
-        }
-    }
-}
-
-#[derive(Serialize)]
-struct SourceReport {
-    rate_hz: f64,
-    wait: &'static str,
-    sent: u64,
-    commands: StatsJson,
-    /// Telemetry intended send time → command received here (two hops and the relay).
-    end_to_end: Percentiles,
-    /// Command stamp → received here (one hop).
-    command_hop: Percentiles,
-}
-
-#[derive(Serialize)]
-struct EchoReport {
-    wait: &'static str,
-    telemetry: StatsJson,
-    sent: u64,
-    /// Telemetry stamp → received here (one hop).
-    telemetry_hop: Percentiles,
-}
-
-fn write_report<T: Serialize>(path: &Option<PathBuf>, report: &T) -> Result<()> {
-    let text = serde_json::to_string_pretty(report)?;
-    match path {
-        Some(p) => {
-            std::fs::write(p, text).with_context(|| format!("writing report {}", p.display()))
-        }
-        None => {
-            println!("{text}");
-            Ok(())
-        }
-    }
+/// Runs `f` on a thread whose stack holds a few copies of the payload: the runtime's ports take
+/// and return messages by value, and a 1 MiB sample would not fit the main thread's 8 MiB twice.
+fn with_stack(payload: usize, f: impl FnOnce() -> Result<()> + Send + 'static) -> Result<()> {
+    std::thread::Builder::new()
+        .name("loadgen".into())
+        .stack_size(16 * 1024 * 1024 + 8 * payload)
+        .spawn(f)
+        .context("starting the load generator thread")?
+        .join()
+        .map_err(|_| anyhow::anyhow!("the load generator thread panicked"))?
 }
 
 fn main() -> Result<()> {
     let args = Args::parse();
     init_tracing(args.common.log_format);
+    let common = args.common;
     match args.mode {
         Mode::Source {
             rate,
             duration,
             modules,
+            snakes,
+            payload,
+            aligned,
+            wait_for_peers,
+            peer_timeout,
+            tap_state,
+            gait,
             report,
-        } => source(&args.common, rate, duration, modules, &report),
-        Mode::Echo { report } => echo(&args.common, &report),
+        } => {
+            let o = roles::SourceOpts {
+                rate,
+                duration,
+                modules,
+                snakes,
+                spread: !aligned,
+                wait_for_peers,
+                peer_timeout,
+                report,
+                tap_state,
+                gait,
+            };
+            with_stack(payload, move || {
+                with_payload!(payload, run_source(&common, &o))
+            })
+        }
+        Mode::AsSnake {
+            snake,
+            binary,
+            args,
+        } => Err(as_snake(&common, snake, &binary, &args)),
+        Mode::Echo {
+            snakes,
+            payload,
+            report,
+        } => {
+            let o = roles::EchoOpts { snakes, report };
+            with_stack(payload, move || {
+                with_payload!(payload, run_echo(&common, &o))
+            })
+        }
+        Mode::RawPub {
+            services,
+            rate,
+            duration,
+            payload,
+            aligned,
+            peer_timeout,
+            report,
+        } => raw::raw_pub(
+            &common,
+            &raw::RawPubOpts {
+                services,
+                rate,
+                duration,
+                payload,
+                spread: !aligned,
+                peer_timeout,
+                report,
+            },
+        ),
+        Mode::RawSub {
+            services,
+            payload,
+            report,
+        } => raw::raw_sub(
+            &common,
+            &raw::RawSubOpts {
+                services,
+                payload,
+                report,
+            },
+        ),
     }
 }
 
-fn source(
-    common: &CommonArgs,
-    rate: f64,
-    duration: Option<f64>,
-    modules: usize,
-    report: &Option<PathBuf>,
-) -> Result<()> {
-    let mut shell = Shell::new("link", "loadgen", common)?;
-    let mut telemetry = shell.publisher::<Telemetry>()?;
-    let mut commands = shell.subscriber::<GaitCommand>()?;
-    let template = Telemetry::new(common.snake, modules)?;
-    let mut schedule = Schedule::new(now_ns(), rate).map_err(anyhow::Error::msg)?;
-    let stop_at = duration.map(|d| Instant::now() + Duration::from_secs_f64(d.max(0.0)));
-    let (mut e2e, mut hop) = (histogram(), histogram());
-    let wait = common.wait.as_str();
-    shell.run(|ctx| {
-        let now = now_ns();
-        for due in schedule.due(now) {
-            let mut t = template;
-            t.header.origin_ns = due;
-            t.robot_time_ns = due;
-            t.link_up = 1;
-            telemetry.send(t)?;
-        }
-        while let Some(c) = commands.recv()? {
-            let now = now_ns();
-            record(&mut e2e, c.header().origin_ns, now);
-            record(&mut hop, c.header().stamp_ns, now);
-        }
-        let next = schedule.next_due();
-        ctx.wake_at(ctx.now + Duration::from_nanos(next.saturating_sub(now)));
-        if stop_at.is_some_and(|s| ctx.now >= s) {
-            // Let the last answers arrive before counting them.
-            std::thread::sleep(Duration::from_millis(50));
-            while let Some(c) = commands.recv()? {
-                let now = now_ns();
-                record(&mut e2e, c.header().origin_ns, now);
-                record(&mut hop, c.header().stamp_ns, now);
-            }
-            return Ok(Flow::Stop);
-        }
-        Ok(Flow::Continue)
-    })?;
-    write_report(
-        report,
-        &SourceReport {
-            rate_hz: rate,
-            wait,
-            sent: telemetry.seq(),
-            commands: commands.stats().into(),
-            end_to_end: Percentiles::of(&e2e),
-            command_hop: Percentiles::of(&hop),
-        },
-    )
+/// The command line `as-snake` runs: the common args with `--snake snake`, then `args`.
+fn as_snake_command(common: &CommonArgs, snake: u16, binary: &Path, args: &[String]) -> Command {
+    let bare = binary.components().count() == 1;
+    let next_to_us = std::env::current_exe()
+        .ok()
+        .and_then(|e| Some(e.parent()?.join(binary)))
+        .filter(|p| bare && p.is_file());
+    let mut cmd = Command::new(next_to_us.as_deref().unwrap_or(binary));
+    let common = CommonArgs {
+        snake,
+        ..common.clone()
+    };
+    cmd.args(common.to_args()).args(args);
+    cmd
 }
 
-fn echo(common: &CommonArgs, report: &Option<PathBuf>) -> Result<()> {
-    let mut shell = Shell::new("controller", "echo", common)?;
-    let mut telemetry = shell.subscriber::<Telemetry>()?;
-    let mut commands = shell.publisher::<GaitCommand>()?;
-    let mut hop = histogram();
-    let wait = common.wait.as_str();
-    shell.run(|_ctx| {
-        while let Some(t) = telemetry.recv()? {
-            record(&mut hop, t.header.stamp_ns, now_ns());
-            let mut c = GaitCommand::new(t.header.snake, t.n_modules as usize)?;
-            c.header.origin_ns = t.header.origin_ns;
-            commands.send(c)?;
-        }
-        Ok(Flow::Continue)
-    })?;
-    write_report(
-        report,
-        &EchoReport {
-            wait,
-            telemetry: telemetry.stats().into(),
-            sent: commands.seq(),
-            telemetry_hop: Percentiles::of(&hop),
-        },
-    )
+/// Replaces this process by the role for `snake`; returns only if that fails.
+fn as_snake(common: &CommonArgs, snake: u16, binary: &Path, args: &[String]) -> anyhow::Error {
+    let e = as_snake_command(common, snake, binary, args).exec();
+    anyhow::Error::new(e).context(format!("starting {} for snake {snake}", binary.display()))
+}
+
+fn run_source<M: payload::LoadPayload>(common: &CommonArgs, o: &roles::SourceOpts) -> Result<()> {
+    roles::source::<M>(common, o)
+}
+
+fn run_echo<M: payload::LoadPayload>(common: &CommonArgs, o: &roles::EchoOpts) -> Result<()> {
+    roles::echo::<M>(common, o)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn as_snake_runs_the_role_for_its_own_snake() {
+        // As the launcher starts it: common args first, `--config` after the role's own args.
+        let a = Args::try_parse_from([
+            "srs-loadgen",
+            "--snake",
+            "0",
+            "--prefix",
+            "lt_",
+            "--wait",
+            "poll",
+            "as-snake",
+            "3",
+            "--",
+            "srs-pid",
+            "--config",
+            "/x/pid.toml",
+        ])
+        .unwrap();
+        let Mode::AsSnake {
+            snake,
+            binary,
+            args,
+        } = a.mode
+        else {
+            panic!("not as-snake");
+        };
+        assert_eq!((snake, binary.as_path()), (3, Path::new("srs-pid")));
+        let cmd = as_snake_command(&a.common, snake, &binary, &args);
+        let argv: Vec<String> = cmd
+            .get_args()
+            .map(|s| s.to_string_lossy().into_owned())
+            .collect();
+        let at = |flag: &str| argv[argv.iter().position(|x| x == flag).unwrap() + 1].clone();
+        assert_eq!(at("--snake"), "3");
+        assert_eq!(at("--prefix"), "lt_");
+        assert_eq!(at("--wait"), "poll");
+        assert_eq!(argv.iter().filter(|x| *x == "--snake").count(), 1);
+        assert_eq!(argv[argv.len() - 2..], ["--config", "/x/pid.toml"]);
+        // A bare name is not next to the test binary: left to PATH.
+        assert_eq!(cmd.get_program(), "srs-pid");
+    }
 }
