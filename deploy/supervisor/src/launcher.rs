@@ -265,11 +265,12 @@ impl Launcher {
 
     fn on_heartbeat(&mut self, hb: &Heartbeat) {
         let now = Instant::now();
-        let Some(role) = self
-            .roles
-            .iter_mut()
-            .find(|r| r.spec.name == hb.role.as_str())
-        else {
+        // By pid, not by the role name the binary reports: `sensing-3` of a pipeline is an
+        // srs-sensing that calls itself `sensing`, and a child's pid is its own until reaped.
+        let Some(role) = self.roles.iter_mut().find(|r| {
+            r.running.as_ref().is_some_and(|x| x.pid == hb.pid)
+                || r.incoming.as_ref().is_some_and(|(_, _, x)| x.pid == hb.pid)
+        }) else {
             return;
         };
         let run = match (&mut role.running, &mut role.incoming) {
@@ -294,6 +295,7 @@ impl Launcher {
         let mut cmd = Command::new(binary);
         let common = CommonArgs {
             config: None,
+            snake: spec.snake.unwrap_or(self.options.common.snake),
             ..self.options.common.clone()
         };
         let base = self.pipeline.base_dir.display().to_string();

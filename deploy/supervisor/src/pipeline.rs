@@ -8,6 +8,7 @@
 //! binary = "srs-sim"       # next to `srs`, on PATH, or a path relative to this file
 //! args = ["--speed", "1"]  # `{pipeline_dir}`: this file's directory; `{prefix}`: the iceoryx2 prefix
 //! depends_on = []          # roles that must be ready first
+//! snake = 3                # serve this snake instead of the pipeline's --snake (optional)
 //! restart = "permanent"    # permanent | transient | temporary
 //! [role.alternatives.radio] # `srs swap link radio` runs this instead (binary, args, config)
 //! binary = "srs-radio"
@@ -60,6 +61,10 @@ pub struct RoleSpec {
     pub config: Option<PathBuf>,
     #[serde(default)]
     pub depends_on: Vec<String>,
+    /// The snake this role serves, instead of the one the pipeline runs for (a station with
+    /// several snakes runs one sensing and one controller each).
+    #[serde(default)]
+    pub snake: Option<u16>,
     #[serde(default)]
     pub restart: RestartPolicy,
     /// Seconds to wait for the role's first ready heartbeat.
@@ -437,6 +442,33 @@ restart = "transient"
                 .unwrap_err()
                 .to_string()
                 .contains("at least one")
+        );
+    }
+
+    #[test]
+    fn a_role_may_serve_its_own_snake() {
+        let text = OK.replace(
+            "depends_on = [\"link\"]",
+            "depends_on = [\"link\"]\nsnake = 3\n[role.alternatives.pid]\nbinary = \"srs-pid\"",
+        );
+        let p = Pipeline::parse(&text).unwrap();
+        let c = &p.roles[0];
+        assert_eq!(c.snake, Some(3));
+        assert_eq!(
+            c.with_implementation("pid").unwrap().snake,
+            Some(3),
+            "kept by a swap"
+        );
+        assert_eq!(p.roles[1].snake, None, "the pipeline's snake");
+        let bad = OK.replace(
+            "depends_on = [\"link\"]",
+            "depends_on = [\"link\"]\nsnake = -1",
+        );
+        assert!(
+            Pipeline::parse(&bad)
+                .unwrap_err()
+                .to_string()
+                .contains("snake")
         );
     }
 
