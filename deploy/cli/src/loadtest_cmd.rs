@@ -918,10 +918,6 @@ fn run_raw_processes(env: &Env, spec: &Spec, dir: &Path, prefix: &str) -> Result
 /// chain of one snake, repeated per snake.
 const SHARED_ROLE: &str = "link";
 
-/// Never, for the ready timeout of a per-snake copy: its heartbeats name the binary's role
-/// (`sensing`), not the copy (`sensing-3`), so the launcher never sees it ready.
-const NEVER_READY_S: f64 = 1.0e9;
-
 /// Most snakes the station chain can run from `template`: every process publishes on the one
 /// heartbeat service, whose QoS bounds its publishers and nodes (the supervisor publishes too;
 /// the load test's watcher is one more node).
@@ -966,14 +962,10 @@ fn toml_list(v: &[String]) -> String {
 }
 
 /// The station pipeline for `snakes` snakes from its template, as TOML: the shared link as it
-/// is, every other role once per snake k as `<name>-<k>`, run through `loadgen as-snake k`. Paths
-/// become absolute, since the file is written elsewhere (the step's directory).
-fn station_pipeline(
-    template: &Pipeline,
-    snakes: u16,
-    loadgen: &Path,
-    exe_dir: &Path,
-) -> Result<String> {
+/// is, every other role once per snake k as `<name>-<k>` with `snake = k` and its dependencies
+/// on other per-snake roles to their copies of snake k. Paths become absolute, since the file
+/// is written elsewhere (the step's directory).
+fn station_pipeline(template: &Pipeline, snakes: u16, exe_dir: &Path) -> Result<String> {
     check_station_template(template)?;
     let base = std::fs::canonicalize(&template.base_dir)
         .with_context(|| format!("locating {}", template.base_dir.display()))?;
@@ -1018,6 +1010,7 @@ fn station_pipeline(
         toml_str(&format!("{}-{snakes}", template.name))
     );
     let mut role = |name: String,
+                    snake: Option<u16>,
                     implementation: &str,
                     bin: String,
                     role_args: Vec<String>,
@@ -1032,6 +1025,9 @@ fn station_pipeline(
             toml_str(&bin),
             toml_list(&role_args)
         ));
+        if let Some(k) = snake {
+            t.push_str(&format!("snake = {k}\n"));
+        }
         if let Some(c) = cfg {
             t.push_str(&format!("config = {}\n", toml_str(&c)));
         }
@@ -1050,6 +1046,7 @@ fn station_pipeline(
     for r in template.roles.iter().filter(|r| r.name == SHARED_ROLE) {
         role(
             r.name.clone(),
+            None,
             r.implementation(),
             binary(&r.binary),
             args(&r.args),
@@ -1061,27 +1058,25 @@ fn station_pipeline(
     }
     for k in 0..snakes {
         for r in template.roles.iter().filter(|r| r.name != SHARED_ROLE) {
-            let mut a = vec![
-                "as-snake".to_owned(),
-                k.to_string(),
-                "--".to_owned(),
-                binary(&r.binary),
-            ];
-            a.extend(args(&r.args));
             role(
                 format!("{}-{k}", r.name),
+                Some(k),
                 r.implementation(),
-                loadgen.display().to_string(),
-                a,
+                binary(&r.binary),
+                args(&r.args),
                 config(&r.config)?,
-                // A copy is never seen ready: waiting for one would wait for ever.
                 r.depends_on
                     .iter()
-                    .filter(|d| shared.contains(&d.as_str()))
-                    .cloned()
+                    .map(|d| {
+                        if shared.contains(&d.as_str()) {
+                            d.clone()
+                        } else {
+                            format!("{d}-{k}")
+                        }
+                    })
                     .collect(),
                 restart(r.restart),
-                NEVER_READY_S,
+                r.ready_timeout,
             );
         }
     }
@@ -1108,7 +1103,7 @@ fn step_pipeline(env: &Env, spec: &Spec, dir: &Path) -> Result<Pipeline> {
         (Chain::Echo, _) => Ok(Pipeline::load(&env.pipeline)?),
         (Chain::Station, None) => bail!("no station template loaded"),
         (Chain::Station, Some(template)) => {
-            let text = station_pipeline(template, spec.snakes, &env.loadgen, &env.exe_dir)?;
+            let text = station_pipeline(template, spec.snakes, &env.exe_dir)?;
             let path = dir.join("pipeline.toml");
             std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
             Pipeline::load(&path).with_context(|| format!("the generated {}", path.display()))
@@ -3126,7 +3121,7 @@ safe_stop = ["controller"]
         let t = template_in(&dir);
         let base = std::fs::canonicalize(&dir).unwrap();
         let exe_dir = Path::new("/nowhere");
-        let text = station_pipeline(&t, 3, Path::new("/bin/loadgen"), exe_dir).unwrap();
+        let text = station_pipeline(&t, 3, exe_dir).unwrap();
         let p = Pipeline::parse(&text).unwrap();
         let names: Vec<&str> = p.roles.iter().map(|r| r.name.as_str()).collect();
         assert_eq!(
@@ -3155,34 +3150,30 @@ safe_stop = ["controller"]
         );
         let c2 = &p.roles[6];
         assert_eq!(
-            (c2.binary.as_str(), c2.implementation()),
-            ("/bin/loadgen", "pid")
+            (c2.binary.as_str(), c2.implementation(), c2.snake),
+            (
+                base.join("bin/srs-pid").display().to_string().as_str(),
+                "pid",
+                Some(2)
+            )
         );
-        assert_eq!(
-            c2.args,
-            [
-                "as-snake".to_owned(),
-                "2".into(),
-                "--".into(),
-                base.join("bin/srs-pid").display().to_string(),
-                "--flag".into()
-            ]
-        );
+        assert_eq!(c2.args, ["--flag"]);
         assert_eq!(c2.config.as_deref(), Some(base.join("pid.toml").as_path()));
-        assert_eq!(c2.depends_on, ["link"], "a copy is never seen ready");
-        assert_eq!(c2.ready_timeout, NEVER_READY_S);
+        assert_eq!(c2.depends_on, ["link", "sensing-2"]);
+        assert_eq!(c2.ready_timeout, 10.0);
+        assert_eq!(
+            p.roles[0].snake, None,
+            "the link serves the pipeline's snakes"
+        );
         assert_eq!(c2.restart, srs_supervisor::RestartPolicy::Permanent);
         assert!(c2.alternatives.is_empty());
-        assert_eq!(p.roles[1].args[3], "srs-sensing", "not next to srs: PATH");
+        assert_eq!(p.roles[1].binary, "srs-sensing", "not next to srs: PATH");
         assert_eq!(p.roles[1].restart, srs_supervisor::RestartPolicy::Temporary);
         assert_eq!(p.supervision.heartbeat_timeout_s, 10.0);
         assert_eq!(p.supervision.safe_stop, Some(vec![]));
         // A config that is not there is named.
         std::fs::remove_file(dir.join("pid.toml")).unwrap();
-        let e = format!(
-            "{:#}",
-            station_pipeline(&t, 1, Path::new("/l"), exe_dir).unwrap_err()
-        );
+        let e = format!("{:#}", station_pipeline(&t, 1, exe_dir).unwrap_err());
         assert!(e.contains("pid.toml"), "{e}");
         let mut no_link = Pipeline::parse(TEMPLATE).unwrap();
         no_link.roles.remove(0);

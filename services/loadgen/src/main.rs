@@ -12,9 +12,7 @@ use clap::{Parser, Subcommand};
 use srs_loadgen::payload;
 use srs_loadgen::with_payload;
 use srs_runtime::{CommonArgs, init_tracing};
-use std::os::unix::process::CommandExt;
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::PathBuf;
 
 #[derive(Parser)]
 #[command(version, about)]
@@ -71,16 +69,6 @@ enum Mode {
         /// Write a JSON report here on exit (default: stdout).
         #[arg(long)]
         report: Option<PathBuf>,
-    },
-    /// Run a role binary for snake SNAKE instead of the pipeline's: replaces this process (same
-    /// pid) with `BINARY <these common args, --snake SNAKE> ARGS…`. The launcher starts every
-    /// role with the pipeline's `--snake`, and a load-test pipeline serves many snakes.
-    AsSnake {
-        snake: u16,
-        /// A path, or a name looked up next to this executable, then on PATH.
-        binary: PathBuf,
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
-        args: Vec<String>,
     },
     /// Answer every telemetry sample with a gait command carrying its origin stamp.
     Echo {
@@ -174,11 +162,6 @@ fn main() -> Result<()> {
                 with_payload!(payload, run_source(&common, &o))
             })
         }
-        Mode::AsSnake {
-            snake,
-            binary,
-            args,
-        } => Err(as_snake(&common, snake, &binary, &args)),
         Mode::Echo {
             snakes,
             payload,
@@ -224,80 +207,10 @@ fn main() -> Result<()> {
     }
 }
 
-/// The command line `as-snake` runs: the common args with `--snake snake`, then `args`.
-fn as_snake_command(common: &CommonArgs, snake: u16, binary: &Path, args: &[String]) -> Command {
-    let bare = binary.components().count() == 1;
-    let next_to_us = std::env::current_exe()
-        .ok()
-        .and_then(|e| Some(e.parent()?.join(binary)))
-        .filter(|p| bare && p.is_file());
-    let mut cmd = Command::new(next_to_us.as_deref().unwrap_or(binary));
-    let common = CommonArgs {
-        snake,
-        ..common.clone()
-    };
-    cmd.args(common.to_args()).args(args);
-    cmd
-}
-
-/// Replaces this process by the role for `snake`; returns only if that fails.
-fn as_snake(common: &CommonArgs, snake: u16, binary: &Path, args: &[String]) -> anyhow::Error {
-    let e = as_snake_command(common, snake, binary, args).exec();
-    anyhow::Error::new(e).context(format!("starting {} for snake {snake}", binary.display()))
-}
-
 fn run_source<M: payload::LoadPayload>(common: &CommonArgs, o: &roles::SourceOpts) -> Result<()> {
     roles::source::<M>(common, o)
 }
 
 fn run_echo<M: payload::LoadPayload>(common: &CommonArgs, o: &roles::EchoOpts) -> Result<()> {
     roles::echo::<M>(common, o)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn as_snake_runs_the_role_for_its_own_snake() {
-        // As the launcher starts it: common args first, `--config` after the role's own args.
-        let a = Args::try_parse_from([
-            "srs-loadgen",
-            "--snake",
-            "0",
-            "--prefix",
-            "lt_",
-            "--wait",
-            "poll",
-            "as-snake",
-            "3",
-            "--",
-            "srs-pid",
-            "--config",
-            "/x/pid.toml",
-        ])
-        .unwrap();
-        let Mode::AsSnake {
-            snake,
-            binary,
-            args,
-        } = a.mode
-        else {
-            panic!("not as-snake");
-        };
-        assert_eq!((snake, binary.as_path()), (3, Path::new("srs-pid")));
-        let cmd = as_snake_command(&a.common, snake, &binary, &args);
-        let argv: Vec<String> = cmd
-            .get_args()
-            .map(|s| s.to_string_lossy().into_owned())
-            .collect();
-        let at = |flag: &str| argv[argv.iter().position(|x| x == flag).unwrap() + 1].clone();
-        assert_eq!(at("--snake"), "3");
-        assert_eq!(at("--prefix"), "lt_");
-        assert_eq!(at("--wait"), "poll");
-        assert_eq!(argv.iter().filter(|x| *x == "--snake").count(), 1);
-        assert_eq!(argv[argv.len() - 2..], ["--config", "/x/pid.toml"]);
-        // A bare name is not next to the test binary: left to PATH.
-        assert_eq!(cmd.get_program(), "srs-pid");
-    }
 }
