@@ -47,11 +47,34 @@ pub fn open_pubsub<M: Message>(
         .map_err(|e| anyhow!("{e:?}"))
         .with_context(|| {
             format!(
-                "opening service {name} as {} ({} bytes)",
+                "opening service {name} as {} ({} bytes){}",
                 srs_msgs::type_name_of::<M>(),
-                core::mem::size_of::<M>()
+                core::mem::size_of::<M>(),
+                file_limit_hint()
             )
         })
+}
+
+/// Why an open may have failed when iceoryx2 says only `InternalFailure`: every service and
+/// port holds descriptors (a relay for a thousand snakes holds about twenty thousand).
+fn file_limit_hint() -> String {
+    let open = std::fs::read_dir("/proc/self/fd").map_or(0, |d| d.count() as u64);
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit writes into the struct we own.
+    if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) } != 0 {
+        return String::new();
+    }
+    if open + 64 >= lim.rlim_cur as u64 {
+        format!(
+            "; this process has {open} files open of its limit of {} (`ulimit -n`, hard limit {})",
+            lim.rlim_cur, lim.rlim_max
+        )
+    } else {
+        String::new()
+    }
 }
 
 fn service_name(name: &str) -> Result<ServiceName> {
@@ -72,7 +95,7 @@ fn open_event(
         .max_nodes(q.max_nodes)
         .open_or_create()
         .map_err(|e| anyhow!("{e:?}"))
-        .with_context(|| format!("opening event service {name}"))
+        .with_context(|| format!("opening event service {name}{}", file_limit_hint()))
 }
 
 /// Message counters shared by a shell and the ports it made (reported in the heartbeat).
@@ -109,7 +132,13 @@ impl<M: Message> Pub<M> {
             .publisher_builder()
             .create()
             .map_err(|e| anyhow!("{e:?}"))
-            .with_context(|| format!("creating a publisher on {}", M::TOPIC.service_name(snake)))?;
+            .with_context(|| {
+                format!(
+                    "creating a publisher on {}{}",
+                    M::TOPIC.service_name(snake),
+                    file_limit_hint()
+                )
+            })?;
         let notifier = if notify {
             let ev = open_event(node, M::TOPIC, snake)?;
             Some(
@@ -117,7 +146,11 @@ impl<M: Message> Pub<M> {
                     .create()
                     .map_err(|e| anyhow!("{e:?}"))
                     .with_context(|| {
-                        format!("creating a notifier on {}", M::TOPIC.event_name(snake))
+                        format!(
+                            "creating a notifier on {}{}",
+                            M::TOPIC.event_name(snake),
+                            file_limit_hint()
+                        )
                     })?,
             )
         } else {
@@ -275,7 +308,11 @@ impl<M: Message> Sub<M> {
             .create()
             .map_err(|e| anyhow!("{e:?}"))
             .with_context(|| {
-                format!("creating a subscriber on {}", M::TOPIC.service_name(snake))
+                format!(
+                    "creating a subscriber on {}{}",
+                    M::TOPIC.service_name(snake),
+                    file_limit_hint()
+                )
             })?;
         let listener = if listen {
             let ev = open_event(node, M::TOPIC, snake)?;
@@ -284,7 +321,11 @@ impl<M: Message> Sub<M> {
                     .create()
                     .map_err(|e| anyhow!("{e:?}"))
                     .with_context(|| {
-                        format!("creating a listener on {}", M::TOPIC.event_name(snake))
+                        format!(
+                            "creating a listener on {}{}",
+                            M::TOPIC.event_name(snake),
+                            file_limit_hint()
+                        )
                     })?,
             )
         } else {
