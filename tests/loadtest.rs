@@ -151,6 +151,11 @@ fn loadtest_accounts_for_every_message_and_cleans_up() {
         );
         assert_eq!(u(&p["end_to_end"]["count"]), received("command"), "{what}");
         assert_eq!(
+            u(&p["end_to_end_published"]["count"]),
+            received("command"),
+            "{what}: every answer matched with its telemetry's publish time"
+        );
+        assert_eq!(
             u(&p["relay_to_sink"]["count"]),
             received("command"),
             "{what}"

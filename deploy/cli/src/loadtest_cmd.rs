@@ -482,6 +482,8 @@ pub struct PipelineResult {
     pub relay_to_sink: Percentiles,
     /// Telemetry intended send time → its (first) command back at the link.
     pub end_to_end: Percentiles,
+    /// Telemetry published → its (first) command back at the link.
+    pub end_to_end_published: Percentiles,
     pub origins: Origins,
     /// The link's publish time − intended send time.
     pub send_lag: Percentiles,
@@ -1266,6 +1268,7 @@ fn run_pipeline(env: &Env, spec: &Spec, dir: &Path, prefix: &str) -> Result<Pipe
         origins: origins(&src),
         relay_to_sink: src.hop,
         end_to_end: src.end_to_end,
+        end_to_end_published: src.end_to_end_published,
         send_lag: src.send_lag,
         payload_type: src.load.payload_type,
         totals: totals(&topics),
@@ -2107,6 +2110,10 @@ fn print_step(s: &StepResult) {
         );
         println!(
             "{}",
+            pct_row("end to end (published → command)", &p.end_to_end_published)
+        );
+        println!(
+            "{}",
             pct_row("link send lag (published − intended)", &p.send_lag)
         );
         let o = &p.origins;
@@ -2411,6 +2418,14 @@ fn goals(steps: &[StepResult], sweeps: &[SweepResult]) -> Vec<Goal> {
     };
     for s in one_k {
         let p99 = s.pipeline.as_ref().map(|p| p.end_to_end.p99_us);
+        // Also without the load generator's own timer lateness, which a real link, publishing
+        // when a frame arrives, does not have.
+        let from_published = s.pipeline.as_ref().map_or(String::new(), |p| {
+            format!(
+                "; from the publish {} µs",
+                us(p.end_to_end_published.p99_us)
+            )
+        });
         goals.push(Goal {
             goal: format!(
                 "telemetry → command p99 ≤ 250 µs, 1 kHz, 1 snake ({} chain, {})",
@@ -2419,9 +2434,11 @@ fn goals(steps: &[StepResult], sweeps: &[SweepResult]) -> Vec<Goal> {
             ),
             measured: match (p99, chain) {
                 (None, _) => "failed".into(),
-                (Some(v), Chain::Station) => format!("p99 {} µs (sensing + PID)", us(v)),
+                (Some(v), Chain::Station) => {
+                    format!("p99 {} µs (sensing + PID){from_published}", us(v))
+                }
                 (Some(v), Chain::Echo) => format!(
-                    "p99 {} µs with the echo stand-in, not the real chain (--chain station)",
+                    "p99 {} µs{from_published} with the echo stand-in, not the real chain (--chain station)",
                     us(v)
                 ),
             },
@@ -2916,6 +2933,7 @@ mod tests {
             sensing_to_controller: None,
             relay_to_sink: pct(12.0, 40.0),
             end_to_end: pct(40.0, e2e_p99),
+            end_to_end_published: pct(30.0, e2e_p99),
             origins: Origins {
                 sent: 100,
                 answered: 100,
@@ -3273,6 +3291,7 @@ safe_stop = ["controller"]
                 .collect(),
             send_lag: pct(1.0, 2.0),
             end_to_end: pct(1.0, 2.0),
+            end_to_end_published: pct(1.0, 2.0),
             hop: pct(1.0, 2.0),
             waited_for_peers_s: 0.0,
             usage,

@@ -64,6 +64,9 @@ pub struct SourceReport {
     pub send_lag: Percentiles,
     /// Intended send time of the telemetry → its command received here.
     pub end_to_end: Percentiles,
+    /// Telemetry published → its command received here: the chain without the sender's own
+    /// lateness (a real link publishes when a frame arrives, not on a timer).
+    pub end_to_end_published: Percentiles,
     /// Command published by the relay → received here (relay → sink).
     pub hop: Percentiles,
     /// Seconds spent waiting for the relay's ports before sending.

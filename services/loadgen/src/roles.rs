@@ -254,12 +254,15 @@ pub fn source<M: LoadPayload>(common: &CommonArgs, o: &SourceOpts) -> Result<()>
     };
     let template = M::template(common.snake, o.modules)?;
     let (mut lag, mut e2e, mut hop) = (histogram(), histogram(), histogram());
+    let mut e2e_published = histogram();
     let (mut start_ns, mut end_ns, mut waited) = (0u64, 0u64, 0.0f64);
     // Of the last command that answered an origin first: a controller that also ticks at its
     // own rate never falls quiet, so only answers count.
     let mut last_answer = Instant::now();
     // Per snake: intended time of the last telemetry sent, and the latest origin answered.
     let mut last_sent = vec![0u64; snakes.len()];
+    // Per snake: publish time of the recent telemetry, by origin.
+    let mut sent_at: Vec<OriginRing> = (0..snakes.len()).map(|_| OriginRing::new(RING)).collect();
     let mut answered = vec![0u64; snakes.len()];
     let mut answers: Vec<Answers> = snakes
         .iter()
@@ -331,6 +334,7 @@ pub fn source<M: LoadPayload>(common: &CommonArgs, o: &SourceOpts) -> Result<()>
                     let sent = now_ns();
                     record(&mut lag, due, sent);
                     last_sent[k] = due;
+                    sent_at[k].push(due, sent);
                     if let Some(tap) = &mut tap {
                         tap.published(k, due, sent);
                     }
@@ -361,6 +365,9 @@ pub fn source<M: LoadPayload>(common: &CommonArgs, o: &SourceOpts) -> Result<()>
                     Answer::First => {
                         record(&mut e2e, h.origin_ns, now);
                         record(&mut hop, h.stamp_ns, now);
+                        if let Some(t) = sent_at[k].find(h.origin_ns) {
+                            record(&mut e2e_published, t, now);
+                        }
                         answered[k] = h.origin_ns;
                         answers[k].answered += 1;
                         last_answer = Instant::now();
@@ -421,6 +428,7 @@ pub fn source<M: LoadPayload>(common: &CommonArgs, o: &SourceOpts) -> Result<()>
                 .collect(),
             send_lag: Percentiles::of(&lag),
             end_to_end: Percentiles::of(&e2e),
+            end_to_end_published: Percentiles::of(&e2e_published),
             hop: Percentiles::of(&hop),
             waited_for_peers_s: waited,
             usage: self_usage(),
