@@ -45,7 +45,10 @@ fn ilc_process_learns_and_the_snake_goes_straight() {
     let mut turn = pb[2].as_f64().unwrap() - pa[2].as_f64().unwrap();
     turn = (turn + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
     let secs = (stamp(&b) - stamp(&a)) as f64 * 1e-9;
-    assert!(dist > 0.15, "moved only {dist} m in {secs:.1} s of sim time");
+    assert!(
+        dist > 0.15,
+        "moved only {dist} m in {secs:.1} s of sim time"
+    );
     assert!(
         turn.abs() / dist < 0.1,
         "heading drift {} rad/m under ILC",
