@@ -67,7 +67,7 @@ fn file_limit_hint() -> String {
     if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) } != 0 {
         return String::new();
     }
-    if open + 64 >= lim.rlim_cur as u64 {
+    if open + 64 >= lim.rlim_cur {
         format!(
             "; this process has {open} files open of its limit of {} (`ulimit -n`, hard limit {})",
             lim.rlim_cur, lim.rlim_max
