@@ -93,6 +93,10 @@ pub trait LoadPayload: Plain {
     /// Whether the whole message arrived (the tail repeats the origin stamp).
     fn intact(&self) -> bool;
     fn modules(&self) -> usize;
+    /// Whether the message carries a gait clock and bending angles (`--gait`).
+    const HAS_GAIT: bool = false;
+    /// Sets the gait clock ωt and the bending angles, where the message has them.
+    fn follow_gait(&mut self, _gait_phase: f64, _angle: &[f64; MAX_MODULES]) {}
 }
 
 impl LoadPayload for Telemetry {
@@ -114,6 +118,11 @@ impl LoadPayload for Telemetry {
     }
     fn modules(&self) -> usize {
         self.n_modules as usize
+    }
+    const HAS_GAIT: bool = true;
+    fn follow_gait(&mut self, gait_phase: f64, angle: &[f64; MAX_MODULES]) {
+        self.gait_phase = gait_phase;
+        self.angle = *angle;
     }
 }
 

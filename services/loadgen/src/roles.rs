@@ -4,7 +4,7 @@
 use anyhow::{Context, Result, bail};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::PortFactory as _;
-use srs_loadgen::payload::{LoadPayload, Telemetry};
+use srs_loadgen::payload::LoadPayload;
 use srs_loadgen::report::{
     Answers, EchoReport, Load, Received, Sent, SourceReport, TapReport, TapStream,
 };
@@ -13,7 +13,6 @@ use srs_loadgen::{
 };
 use srs_runtime::msgs::{GaitCommand, MAX_MODULES, Message, SnakeState, type_name_of};
 use srs_runtime::{CommonArgs, Flow, Pub, Shell, Sub, SubStats, now_ns, open_pubsub};
-use std::any::{Any, TypeId};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -190,19 +189,6 @@ impl Tap {
     }
 }
 
-/// Makes a telemetry sample, `t_s` seconds after the first, that of a snake following its
-/// gait: the gait clock runs and the on-board angles bend, so sensing measures
-/// periods and amplitudes and the controller tracks real errors, as with the robot. Other
-/// payloads have no such fields.
-fn follow_gait<M: LoadPayload>(m: &mut M, t_s: f64) {
-    if let Some(t) = (m as &mut dyn Any).downcast_mut::<Telemetry>() {
-        let n = t.n_modules as usize;
-        let (phase, angle) = gait_sample(t_s, n, GAIT_HZ, GAIT_AMPLITUDE, GAIT_PHASE_DELAY);
-        t.gait_phase = phase;
-        t.angle = angle;
-    }
-}
-
 /// Publishes telemetry of `M` for every snake on an open-loop schedule and times the commands
 /// that answer it.
 pub fn source<M: LoadPayload>(common: &CommonArgs, o: &SourceOpts) -> Result<()> {
@@ -212,7 +198,7 @@ pub fn source<M: LoadPayload>(common: &CommonArgs, o: &SourceOpts) -> Result<()>
         Some(d) => Some(((d * o.rate).round() as u64).max(1)),
         None => None,
     };
-    if o.gait && TypeId::of::<M>() != TypeId::of::<Telemetry>() {
+    if o.gait && !M::HAS_GAIT {
         bail!(
             "--gait needs the real telemetry (--payload telemetry), not {}",
             type_name_of::<M>()
@@ -328,7 +314,18 @@ pub fn source<M: LoadPayload>(common: &CommonArgs, o: &SourceOpts) -> Result<()>
                     telemetry[k].send_in_place(|m| {
                         m.fill(&template, due);
                         if o.gait {
-                            follow_gait(m, due.saturating_sub(start_ns) as f64 * 1e-9);
+                            // A snake following its gait: the gait clock runs and the
+                            // on-board angles bend, so sensing measures periods and
+                            // amplitudes and the controller tracks real errors.
+                            let t_s = due.saturating_sub(start_ns) as f64 * 1e-9;
+                            let (phase, angle) = gait_sample(
+                                t_s,
+                                m.modules(),
+                                GAIT_HZ,
+                                GAIT_AMPLITUDE,
+                                GAIT_PHASE_DELAY,
+                            );
+                            m.follow_gait(phase, &angle);
                         }
                     })?;
                     let sent = now_ns();
