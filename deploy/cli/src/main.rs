@@ -6,7 +6,7 @@ mod chaos_cmd;
 mod control_cmd;
 mod fig7_cmd;
 mod live;
-mod loadtest_cmd;
+mod loadtest;
 mod navigate_cmd;
 mod pid_study_cmd;
 mod plan_cmd;
@@ -87,7 +87,7 @@ enum Cmd {
     /// `srs navigate` while every role is SIGKILLed in turn and one SIGSTOPped: restart times.
     Chaos(chaos_cmd::ChaosArgs),
     /// Load test: N snakes through the pipeline at a rate vs raw iceoryx2; latency, loss, CPU.
-    Loadtest(loadtest_cmd::LoadArgs),
+    Loadtest(loadtest::LoadArgs),
     /// Measure the steering calibration (paper Table 3) on the simulator and write it for the planner.
     Calibrate(calibrate_cmd::CalArgs),
     /// Plan a path for a scenario and draw it (arena, obstacles, path, every bounding box).
@@ -214,7 +214,7 @@ fn main() -> Result<()> {
         Cmd::Plan(a) => plan_cmd::run(&a),
         Cmd::Navigate(a) => navigate_cmd::run(&a),
         Cmd::Chaos(a) => chaos_cmd::run(&a),
-        Cmd::Loadtest(a) => loadtest_cmd::run(&a),
+        Cmd::Loadtest(a) => loadtest::run(&a),
         Cmd::Calibrate(a) => calibrate_cmd::run(&a),
         Cmd::Systemd(c) => systemd_cmd::run(&c),
     }
