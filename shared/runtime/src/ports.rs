@@ -58,7 +58,12 @@ pub fn open_pubsub<M: Message>(
 /// Why an open may have failed when iceoryx2 says only `InternalFailure`: every service and
 /// port holds descriptors (a relay for a thousand snakes holds about twenty thousand).
 fn file_limit_hint() -> String {
-    let open = std::fs::read_dir("/proc/self/fd").map_or(0, |d| d.count() as u64);
+    // At the limit, listing the descriptors needs one more and fails with EMFILE itself.
+    let open = match std::fs::read_dir("/proc/self/fd") {
+        Ok(d) => Some(d.count() as u64),
+        Err(e) if e.raw_os_error() == Some(libc::EMFILE) => None,
+        Err(_) => return String::new(),
+    };
     let mut lim = libc::rlimit {
         rlim_cur: 0,
         rlim_max: 0,
@@ -67,13 +72,16 @@ fn file_limit_hint() -> String {
     if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) } != 0 {
         return String::new();
     }
-    if open + 64 >= lim.rlim_cur {
-        format!(
-            "; this process has {open} files open of its limit of {} (`ulimit -n`, hard limit {})",
+    match open {
+        Some(n) if n + 64 < lim.rlim_cur => String::new(),
+        Some(n) => format!(
+            "; this process has {n} files open of its limit of {} (`ulimit -n`, hard limit {})",
             lim.rlim_cur, lim.rlim_max
-        )
-    } else {
-        String::new()
+        ),
+        None => format!(
+            "; this process has used all {} files it may open (`ulimit -n`, hard limit {})",
+            lim.rlim_cur, lim.rlim_max
+        ),
     }
 }
 

@@ -125,3 +125,52 @@ fn a_pass_knows_which_subscribers_woke_it() {
         cleanup_prefix(&a.prefix);
     }
 }
+
+/// Running out of file descriptors (about twenty per snake for a relay) is named in the error,
+/// where iceoryx2 says only `InternalFailure` or `UnableToCreateServiceTag`. In a child process
+/// (this test binary again), so the lowered limit reaches no other test.
+#[test]
+fn running_out_of_files_is_named() {
+    const CHILD: &str = "SRS_RT_FD_CHILD";
+    if let Ok(prefix) = std::env::var(CHILD) {
+        let lim = libc::rlimit {
+            rlim_cur: 128,
+            rlim_max: 128,
+        };
+        // SAFETY: setrlimit reads the struct we own.
+        assert_eq!(unsafe { libc::setrlimit(libc::RLIMIT_NOFILE, &lim) }, 0);
+        let a = CommonArgs {
+            prefix,
+            wait: WaitMode::Event,
+            ..CommonArgs::default()
+        };
+        let mut shell = Shell::new("test", "fd", &a).unwrap();
+        let mut subs = Vec::new();
+        for snake in 0..1000 {
+            match shell.subscriber_for::<Telemetry>(snake) {
+                Ok(s) => subs.push(s),
+                Err(e) => {
+                    println!("CHILD ERROR: {e:#}");
+                    return;
+                }
+            }
+        }
+        panic!("1000 subscribers within 128 files");
+    }
+    let prefix = format!("rt_ports_fd_{}_", std::process::id());
+    let out = std::process::Command::new(std::env::current_exe().unwrap())
+        .args(["running_out_of_files_is_named", "--exact", "--nocapture"])
+        .env(CHILD, &prefix)
+        .output()
+        .unwrap();
+    cleanup_prefix(&prefix);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("CHILD ERROR"))
+        .unwrap_or_else(|| panic!("the child did not fail to open: {stdout}"));
+    assert!(
+        line.contains("`ulimit -n`") && line.contains("128"),
+        "the limit is not named: {line}"
+    );
+}
