@@ -208,11 +208,23 @@ pub fn write_svg(
     cols: usize,
     panels: &[Panel],
 ) -> Result<()> {
+    svg_grid(path, size, rows, cols, panels, draw_panel)
+}
+
+/// An SVG of `items` drawn by `draw`, one per cell of a `rows` × `cols` grid.
+pub fn svg_grid<'p, T>(
+    path: &'p Path,
+    size: (u32, u32),
+    rows: usize,
+    cols: usize,
+    items: &[T],
+    draw: impl Fn(&DrawingArea<SVGBackend<'p>, plotters::coord::Shift>, &T) -> Result<()>,
+) -> Result<()> {
     let root = SVGBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
     let areas = root.split_evenly((rows.max(1), cols.max(1)));
-    for (area, panel) in areas.iter().zip(panels) {
-        draw_panel(area, panel)?;
+    for (area, item) in areas.iter().zip(items) {
+        draw(area, item)?;
     }
     root.present()
         .map_err(|e| anyhow!("{e}"))

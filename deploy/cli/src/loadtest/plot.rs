@@ -4,7 +4,7 @@
 use super::print::us;
 use super::report::{Report, StepResult};
 use super::{Spec, bytes};
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 use srs_loadgen::Percentiles;
 use std::path::Path;
@@ -320,15 +320,8 @@ pub(super) fn plot(path: &Path, r: &Report) -> Result<()> {
     let n = charts.len().max(1);
     let cols = if n == 1 { 1 } else { 2 };
     let rows = n.div_ceil(cols);
-    let root = SVGBackend::new(path, (700 * cols as u32, 450 * rows as u32)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-    let areas = root.split_evenly((rows, cols));
-    for (area, c) in areas.iter().zip(&charts) {
-        draw(area, c)?;
-    }
-    root.present()
-        .map_err(|e| anyhow!("{e}"))
-        .with_context(|| format!("writing {}", path.display()))
+    let size = (700 * cols as u32, 450 * rows as u32);
+    crate::plot::svg_grid(path, size, rows, cols, &charts, draw)
 }
 
 #[cfg(test)]
