@@ -50,37 +50,53 @@ fn check_topics(topics: &Value, expected: &[String], per_stream: u64, slack: u64
     }
 }
 
+/// Runs `srs ARGS --out OUT` under `prefix` and returns its stdout, once it has succeeded.
+fn loadtest(prefix: &str, out: &std::path::Path, args: &[&str], timeout: Duration) -> String {
+    let mut a = args.to_vec();
+    a.extend(["--out", out.to_str().unwrap()]);
+    let output = run(&mut srs(prefix, &a), timeout);
+    let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        output.status.success(),
+        "srs {} failed: {}\nstdout:\n{stdout}\nstderr:\n{stderr}",
+        args.join(" "),
+        output.status
+    );
+    stdout
+}
+
+/// No process of the run outlived it and nothing of its prefix is left; removes `out`.
+fn assert_cleaned_up(pids: &[u32], prefix: &str, out: &std::path::Path) {
+    for &pid in pids {
+        assert!(!process_exists(pid), "process {pid} outlived srs loadtest");
+    }
+    let left = leftover_files(prefix);
+    assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
+    let _ = std::fs::remove_dir_all(out);
+}
+
 #[test]
 fn loadtest_accounts_for_every_message_and_cleans_up() {
     let prefix = unique_prefix("loadtest");
     let out = std::env::temp_dir().join(&prefix);
-    let output = run(
-        &mut srs(
-            &prefix,
-            &[
-                "loadtest",
-                "--snakes",
-                &SNAKES.to_string(),
-                "--rate",
-                &RATE.to_string(),
-                "--duration",
-                &SECONDS.to_string(),
-                "--wait",
-                "poll,event",
-                "--payload",
-                "telemetry,4K",
-                "--out",
-                out.to_str().unwrap(),
-            ],
-        ),
+    let stdout = loadtest(
+        &prefix,
+        &out,
+        &[
+            "loadtest",
+            "--snakes",
+            &SNAKES.to_string(),
+            "--rate",
+            &RATE.to_string(),
+            "--duration",
+            &SECONDS.to_string(),
+            "--wait",
+            "poll,event",
+            "--payload",
+            "telemetry,4K",
+        ],
         Duration::from_secs(240),
-    );
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(
-        output.status.success(),
-        "srs loadtest failed: {}\nstdout:\n{stdout}\nstderr:\n{stderr}",
-        output.status
     );
     for row in ["end to end (intended → command)", "raw iceoryx2", "goals"] {
         assert!(stdout.contains(row), "no {row:?} in the table:\n{stdout}");
@@ -207,12 +223,7 @@ fn loadtest_accounts_for_every_message_and_cleans_up() {
         svg.contains("<svg") && svg.contains("end to end"),
         "latency.svg"
     );
-    for pid in pids {
-        assert!(!process_exists(pid), "process {pid} outlived srs loadtest");
-    }
-    let left = leftover_files(&prefix);
-    assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
-    let _ = std::fs::remove_dir_all(&out);
+    assert_cleaned_up(&pids, &prefix, &out);
 }
 
 /// The real chain: `srs-sensing` and `srs-pid` per snake, generated from
@@ -227,32 +238,22 @@ fn station_chain_accounts_for_every_origin() {
     const SNAKES: u64 = 2;
     let prefix = unique_prefix("loadtest_station");
     let out = std::env::temp_dir().join(&prefix);
-    let output = run(
-        &mut srs(
-            &prefix,
-            &[
-                "loadtest",
-                "--chain",
-                "station",
-                "--snakes",
-                &SNAKES.to_string(),
-                "--rate",
-                &RATE.to_string(),
-                "--duration",
-                &SECONDS.to_string(),
-                "--no-raw",
-                "--out",
-                out.to_str().unwrap(),
-            ],
-        ),
+    let stdout = loadtest(
+        &prefix,
+        &out,
+        &[
+            "loadtest",
+            "--chain",
+            "station",
+            "--snakes",
+            &SNAKES.to_string(),
+            "--rate",
+            &RATE.to_string(),
+            "--duration",
+            &SECONDS.to_string(),
+            "--no-raw",
+        ],
         Duration::from_secs(180),
-    );
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(
-        output.status.success(),
-        "srs loadtest --chain station failed: {}\nstdout:\n{stdout}\nstderr:\n{stderr}",
-        output.status
     );
     for row in [
         "station chain",
@@ -368,12 +369,7 @@ fn station_chain_accounts_for_every_origin() {
         "{text}"
     );
     assert_eq!(p["leftovers"], serde_json::json!([]));
-    for pid in pids {
-        assert!(!process_exists(pid), "process {pid} outlived srs loadtest");
-    }
-    let left = leftover_files(&prefix);
-    assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
-    let _ = std::fs::remove_dir_all(&out);
+    assert_cleaned_up(&pids, &prefix, &out);
 }
 
 #[test]

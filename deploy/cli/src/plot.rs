@@ -59,7 +59,8 @@ pub struct Panel {
     pub y_range: Option<(f64, f64)>,
 }
 
-const PALETTE: [RGBColor; 8] = [
+/// Line colours, in order (matplotlib's tab10).
+pub(crate) const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),

@@ -65,8 +65,6 @@ pub struct Shell {
     /// Event mode: the pass number at which each listener last fired (see `Ctx::has_news`).
     fired_at: Vec<u64>,
     passes: u64,
-    /// Whether every subscriber is to be looked at on this pass.
-    sweep: bool,
 }
 
 /// What the step closure sees of the shell on each pass.
@@ -75,6 +73,8 @@ pub struct Ctx<'a> {
     /// When this pass started.
     pub now: Instant,
     wake: Option<Instant>,
+    /// Every subscriber is to be looked at on this pass (see `has_news`).
+    sweep: bool,
 }
 
 impl Ctx<'_> {
@@ -99,7 +99,7 @@ impl Ctx<'_> {
     /// notification).
     pub fn has_news<M: Message>(&self, sub: &Sub<M>) -> bool {
         let s = &*self.shell;
-        s.sweep
+        self.sweep
             || sub
                 .wake_index()
                 .is_none_or(|k| s.fired_at.get(k).is_none_or(|&p| p == s.passes))
@@ -155,7 +155,6 @@ impl Shell {
             refresh: RefCell::new(Vec::new()),
             fired_at: Vec::new(),
             passes: 0,
-            sweep: true,
         })
     }
 
@@ -278,11 +277,12 @@ impl Shell {
         F: FnMut(&mut Ctx<'_>) -> Result<Flow>,
     {
         let now = Instant::now();
-        self.sweep = self.args.wait == WaitMode::Poll || self.passes == 0 || now >= *next_hb;
+        let sweep = self.args.wait == WaitMode::Poll || self.passes == 0 || now >= *next_hb;
         let mut ctx = Ctx {
             shell: self,
             now,
             wake: None,
+            sweep,
         };
         let flow = step(&mut ctx)?;
         let wake = ctx.wake;

@@ -4,6 +4,7 @@
 use super::print::us;
 use super::report::{Report, StepResult};
 use super::{Spec, bytes};
+use crate::plot::PALETTE;
 use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 use srs_loadgen::Percentiles;
@@ -34,17 +35,6 @@ impl Chart {
         }
     }
 }
-
-const COLORS: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-    RGBColor(0, 0, 0),
-    RGBColor(140, 86, 75),
-    RGBColor(23, 190, 207),
-];
 
 fn draw<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, c: &Chart) -> Result<()>
 where
@@ -116,7 +106,7 @@ where
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RGBColor(227, 119, 194)));
     }
     for (k, l) in c.lines.iter().enumerate() {
-        let color = COLORS[k % COLORS.len()];
+        let color = PALETTE[k % PALETTE.len()];
         let p: Vec<(f64, f64)> = l
             .points
             .iter()
