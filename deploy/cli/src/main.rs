@@ -180,8 +180,8 @@ fn main() -> Result<()> {
                     env: Vec::new(),
                 },
             )?;
-            let restarts = launcher.run()?;
-            tracing::info!(restarts, "pipeline stopped");
+            let outcome = launcher.run()?;
+            tracing::info!(restarts = outcome.restarts, safe_state = ?outcome.safe_state.as_ref().map(|s| &s.message), "pipeline stopped");
             Ok(())
         }
         Cmd::Topics { live } => live::topics(&live),

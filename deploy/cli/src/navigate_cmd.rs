@@ -195,9 +195,13 @@ pub fn run_with(a: &NavArgs, monkey: Option<&mut Monkey>) -> Result<Summary> {
     let request = srs_planner::msgs::request_from_scenario(&sc, 1)?;
     let rec = watch(&common, request, a.timeout, monkey);
     stop.stop();
-    let restarts = pipeline_thread
+    let outcome = pipeline_thread
         .join()
         .map_err(|_| anyhow::anyhow!("the launcher thread panicked"))??;
+    let restarts = outcome.restarts;
+    if let Some(safe) = &outcome.safe_state {
+        println!("safe state: {} at {:.1} s", safe.message, safe.at_s);
+    }
     let rec = rec?;
     if restarts > 0 {
         println!("note: {restarts} role restart(s) during the run");

@@ -45,6 +45,29 @@ pub struct LauncherOptions {
     pub env: Vec<(String, String)>,
 }
 
+/// How a pipeline run ended: what `srs navigate`, `srs chaos` and `srs up` report.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct RunOutcome {
+    /// Restarts of all roles (asked-for ones not counted).
+    pub restarts: u32,
+    /// The first time the run entered the safe state, if it did.
+    pub safe_state: Option<SafeState>,
+}
+
+/// Why the pipeline went to the safe state (a role given up by the intensity limit).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SafeState {
+    pub role: String,
+    /// Restarts within the window that broke the limit.
+    pub restarts: u32,
+    /// From the first to the last of those restarts, s.
+    pub within_s: f64,
+    /// When it happened, s since the pipeline started.
+    pub at_s: f64,
+    /// `role R given up after N restarts in S s`.
+    pub message: String,
+}
+
 /// Asks a running launcher to stop from another thread (a tool that embeds a pipeline).
 #[derive(Debug, Clone, Default)]
 pub struct StopHandle(std::sync::Arc<std::sync::atomic::AtomicBool>);
@@ -144,6 +167,8 @@ pub struct Launcher {
     retiring: Vec<(String, Running, Instant)>,
     /// Why the pipeline is in the safe state.
     safe: Option<String>,
+    /// The first safe state of the run, for the outcome.
+    first_safe: Option<SafeState>,
     epoch: Instant,
 }
 
@@ -178,18 +203,18 @@ impl Launcher {
             order,
             retiring: Vec::new(),
             safe: None,
+            first_safe: None,
             epoch: Instant::now(),
         })
     }
 
-    /// Runs until SIGINT/SIGTERM, then stops everything and cleans up. Returns the number of
-    /// restarts that happened.
-    pub fn run(self) -> Result<u32> {
+    /// Runs until SIGINT/SIGTERM, then stops everything and cleans up.
+    pub fn run(self) -> Result<RunOutcome> {
         self.run_until(&StopHandle::default())
     }
 
     /// Like [`Launcher::run`], also stopping when `stop` is triggered.
-    pub fn run_until(mut self, stop: &StopHandle) -> Result<u32> {
+    pub fn run_until(mut self, stop: &StopHandle) -> Result<RunOutcome> {
         // The supervisor listens with events whatever the roles use, so it never spins.
         let mut own = self.options.common.clone();
         own.wait = WaitMode::Event;
@@ -260,7 +285,10 @@ impl Launcher {
         self.stop_all();
         cleanup_prefix(&self.options.common.prefix);
         remove_checkpoints(&self.options.common.prefix);
-        result.map(|()| restarts)
+        result.map(|()| RunOutcome {
+            restarts,
+            safe_state: self.first_safe.take(),
+        })
     }
 
     fn on_heartbeat(&mut self, hb: &Heartbeat) {
@@ -427,10 +455,21 @@ impl Launcher {
             role.backoff = (role.backoff * 2).clamp(BACKOFF_STEP, BACKOFF_MAX);
         }
         for i in give_up {
+            let role = &self.roles[i];
+            let (n, span) = role.intensity.window();
             let reason = format!(
-                "role {} restarted more than {} times within {} s; given up",
-                self.roles[i].spec.name, sup.max_restarts, sup.within_s
+                "role {} given up after {n} restarts in {span:.1} s (limit {} within {} s)",
+                role.spec.name, sup.max_restarts, sup.within_s
             );
+            if self.first_safe.is_none() {
+                self.first_safe = Some(SafeState {
+                    role: role.spec.name.clone(),
+                    restarts: n,
+                    within_s: span,
+                    at_s: t,
+                    message: reason.clone(),
+                });
+            }
             self.roles[i].hold = Some(Hold::Failed(reason.clone()));
             self.enter_safe_state(&reason, ctx);
         }

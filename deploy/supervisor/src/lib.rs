@@ -4,7 +4,7 @@
 pub mod launcher;
 pub mod pipeline;
 
-pub use launcher::{Launcher, LauncherOptions, StopHandle};
+pub use launcher::{Launcher, LauncherOptions, RunOutcome, SafeState, StopHandle};
 pub use pipeline::{
     Alternative, Intensity, Pipeline, PipelineError, RestartPolicy, RoleSpec, Supervision,
 };

@@ -131,6 +131,16 @@ impl Intensity {
     pub fn clear(&mut self) {
         self.restarts.clear();
     }
+
+    /// The restarts in the current window and the time from the first to the last of them, s.
+    pub fn window(&self) -> (u32, f64) {
+        let n = self.restarts.len() as u32;
+        let span = match (self.restarts.front(), self.restarts.back()) {
+            (Some(a), Some(b)) => b - a,
+            _ => 0.0,
+        };
+        (n, span)
+    }
 }
 
 impl RoleSpec {

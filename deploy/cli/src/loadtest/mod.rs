@@ -579,7 +579,8 @@ fn run_pipeline(env: &Env, spec: &Spec, dir: &Path, prefix: &str) -> Result<Pipe
     cleanup_prefix(prefix);
     let restarts = joined
         .map_err(|_| anyhow!("the launcher thread panicked"))?
-        .context("the launcher failed")?;
+        .context("the launcher failed")?
+        .restarts;
     let watch = watched?;
     let src: SourceReport = read_json(&source_report)?;
     let echo: Option<EchoReport> = match spec.chain {
