@@ -129,10 +129,12 @@ fn sim_pipeline_moves_and_the_dead_man_stops_it() {
         .unwrap();
     let t_cmd = first_with_last["header"]["stamp_ns"].as_u64().unwrap();
     let t_robot_cmd = first_with_last["robot_time_ns"].as_u64().unwrap();
+    // The first vent after the last command: on a loaded machine a late command can trip the
+    // dead man earlier too, and that earlier vent says nothing about the stop.
     let vent = tel
         .iter()
-        .find(|t| t["vented"] == true)
-        .expect("the dead man never vented");
+        .find(|t| t["vented"] == true && t["robot_time_ns"].as_u64().unwrap() >= t_robot_cmd)
+        .expect("the dead man never vented after the last command");
     let vent_after = (vent["robot_time_ns"].as_u64().unwrap() - t_robot_cmd) as f64 * 1e-9;
     // 250 ms after the last command, seen at the 60 Hz telemetry resolution.
     assert!(
