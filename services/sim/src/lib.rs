@@ -22,6 +22,7 @@
 //! * Turning: a positive steering offset φ turns the snake counter-clockwise
 //!   (left, θ increasing); negative φ clockwise. Checked in `tests/physics.rs`.
 
+pub mod checkpoint;
 pub mod fil;
 mod params;
 pub mod robot;

@@ -18,6 +18,7 @@ use clap::Parser;
 use srs_msgs::{GaitCommand, MocapFrame, Telemetry, World, WorldSpec};
 use srs_runtime::{Checkpoint, CommonArgs, Flow, Pub, Shell, Sub, init_tracing, now_ns};
 use srs_scenario::Scenario;
+use srs_sim::checkpoint::{self as sim_checkpoint, ScenarioId, SimCheckpoint, SimRun};
 use srs_sim::robot::{apply_command, mocap, telemetry};
 use srs_sim::{Pose, Sim, SimParams};
 use std::path::PathBuf;
@@ -88,13 +89,12 @@ fn publish_world(shell: &Shell, snake: u16, w: WorldSpec) -> Result<Pub<World>> 
     Ok(wp)
 }
 
-/// What a restarted simulator needs to carry on: the pose and the clock.
-#[derive(serde::Serialize, serde::Deserialize)]
-struct SimCheckpoint {
-    x: f64,
-    y: f64,
-    theta: f64,
-    stamp_ns: u64,
+/// This run's checkpoint of a snake, if there is one: unreadable or refused is an error.
+fn load_checkpoint(c: &Checkpoint, run: &SimRun) -> Result<Option<SimCheckpoint>> {
+    let Some(v) = c.load::<serde_json::Value>()? else {
+        return Ok(None);
+    };
+    Ok(Some(sim_checkpoint::decode(v, run)?))
 }
 
 struct Snake {
@@ -102,6 +102,10 @@ struct Snake {
     sim: Sim,
     checkpoint: Checkpoint,
     next_checkpoint: Instant,
+    /// Sim time the run had covered when this process took over (from the checkpoint), s.
+    time_base: f64,
+    /// Whose checkpoints this snake writes.
+    run: SimRun,
     telemetry: Pub<Telemetry>,
     /// None when motion capture goes out over NatNet.
     mocap: Option<Pub<MocapFrame>>,
@@ -126,6 +130,14 @@ fn main() -> Result<()> {
         .as_ref()
         .map(|p| Scenario::load(p).with_context(|| format!("loading scenario {}", p.display())))
         .transpose()?;
+    // The run's identity in the checkpoints: a checkpoint of another scenario is not resumed.
+    let scenario_id = match (&args.scenario, &scenario) {
+        (Some(p), Some(s)) => ScenarioId::of_file(
+            &s.name,
+            &std::fs::read(p).with_context(|| format!("reading scenario {}", p.display()))?,
+        ),
+        _ => ScenarioId::none(),
+    };
     let mut params = match &args.params {
         Some(p) => {
             SimParams::load(p).with_context(|| format!("loading sim params {}", p.display()))?
@@ -197,26 +209,38 @@ fn main() -> Result<()> {
         }
         // Warm restart: a checkpoint of this run means the snake was already out there; put it
         // back where it was (at rest) and carry the sim clock on from there, so nothing
-        // downstream sees time run backwards.
-        let checkpoint = Checkpoint::new(&args.common.prefix, "link-sim", id);
-        match checkpoint.load::<SimCheckpoint>() {
+        // downstream sees time run backwards. One that is not of this run, or holds a state
+        // the snake cannot be in, is refused: the snake starts cold at the scenario's start.
+        let run = SimRun {
+            snake: id,
+            scenario: scenario_id.clone(),
+            arena: scenario.as_ref().and_then(|s| s.arena),
+            start: sim.pose(),
+            now_ns: now_ns(),
+        };
+        let checkpoint = Checkpoint::new(&args.common.prefix, sim_checkpoint::ROLE, id);
+        let mut time_base = 0.0;
+        match load_checkpoint(&checkpoint, &run) {
             Ok(Some(c)) => {
-                sim.set_pose(Pose {
-                    x: c.x,
-                    y: c.y,
-                    theta: c.theta,
-                })?;
-                resume_ns = resume_ns.max(c.stamp_ns + 1_000_000);
+                sim.set_pose(c.pose())?;
+                resume_ns = resume_ns.max(c.stamp_ns.saturating_add(1_000_000));
+                time_base = c.time_s;
                 tracing::info!(
                     snake = id,
                     x = c.x,
                     y = c.y,
                     theta = c.theta,
+                    time_s = c.time_s,
                     "resumed from the checkpoint of the previous process"
                 );
             }
             Ok(None) => {}
-            Err(e) => tracing::warn!(error = %format!("{e:#}"), "starting fresh"),
+            Err(e) => tracing::warn!(
+                snake = id,
+                file = %checkpoint.path().display(),
+                reason = %format!("{e:#}"),
+                "refused the checkpoint; starting cold at the scenario's start"
+            ),
         }
         if let Some(w) = world {
             worlds.push(publish_world(&shell, id, w)?);
@@ -226,6 +250,8 @@ fn main() -> Result<()> {
             sim,
             checkpoint,
             next_checkpoint: Instant::now(),
+            time_base,
+            run,
             telemetry: shell.publisher_for(id)?,
             mocap: if args.natnet.natnet.is_some() {
                 None
@@ -313,17 +339,14 @@ fn main() -> Result<()> {
             // a few cm.
             if ctx.now >= s.next_checkpoint {
                 s.next_checkpoint = ctx.now + Duration::from_millis(50);
-                let p = s.sim.pose();
-                let c = SimCheckpoint {
-                    x: p.x,
-                    y: p.y,
-                    theta: p.theta,
-                    stamp_ns: if realtime {
-                        now_ns()
-                    } else {
-                        epoch_ns + (s.sim.time() * 1e9) as u64
-                    },
+                let stamp_ns = if realtime {
+                    now_ns()
+                } else {
+                    epoch_ns + (s.sim.time() * 1e9) as u64
                 };
+                let c = s
+                    .run
+                    .checkpoint(s.sim.pose(), s.time_base + s.sim.time(), stamp_ns);
                 if let Err(e) = s.checkpoint.save(&c) {
                     ctx.report_error(&e);
                 }
