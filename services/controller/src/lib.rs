@@ -404,9 +404,25 @@ pub struct Resume {
     pub seq: u64,
 }
 
-/// Why a predecessor's command is not resumed from (the controller then starts fresh).
+/// Why a predecessor's command or checkpoint is not resumed from (the controller then starts
+/// fresh).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ResumeError {
+    #[error("not a checkpoint of this format: {0}")]
+    Format(String),
+    #[error("version {0}; this build reads version {CHECKPOINT_VERSION}")]
+    Version(String),
+    #[error("role {0:?}; this process is {CHECKPOINT_ROLE:?}")]
+    Role(String),
+    #[error("config {got}; this controller runs {expected}")]
+    Config { got: ConfigId, expected: ConfigId },
+    /// Older than what the live predecessor sent on the command topic.
+    #[error("{field} {got} is behind {field} {seen} of the last command on the topic")]
+    Behind {
+        field: &'static str,
+        got: u64,
+        seen: u64,
+    },
     #[error("it came from controller kind {0}, not the ILC")]
     Kind(u8),
     #[error("it is for snake {got}; this controller drives snake {expected}")]
@@ -460,6 +476,9 @@ impl Resume {
         if !c.phi.is_finite() {
             return bad("phi", 0, c.phi, "not finite");
         }
+        if c.phi.abs() > PHI_LIMIT {
+            return bad("phi", 0, c.phi, "outside the ILC's [-0.3, 0.3]");
+        }
         let mut st = IlcState {
             duty_pos: [0.0; MAX_MODULES],
             duty_neg: [0.0; MAX_MODULES],
@@ -496,11 +515,79 @@ impl Resume {
     }
 }
 
-/// The ILC's checkpoint: its last command, saved before each send. The command topic's history
-/// dies with its publisher, so this is what a controller restarted after a crash reads.
+/// The format of [`Checkpoint`]; a file of any other version is refused.
+pub const CHECKPOINT_VERSION: u32 = 1;
+/// The role name in the checkpoint (and its file name, `controller-<snake>`).
+pub const CHECKPOINT_ROLE: &str = "controller";
+
+/// Which configuration a controller runs: the config file and an FNV-1a hash of its bytes. A
+/// checkpoint learned under other gains or another gait is not resumed.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConfigId {
+    /// The config file as given (empty: the built-in defaults).
+    pub name: String,
+    /// `fnv1a64:<16 hex digits>` of the file's content.
+    pub hash: String,
+}
+
+impl ConfigId {
+    /// The identity of the config file `name` of these bytes.
+    pub fn of_file(name: &str, content: &[u8]) -> Self {
+        use std::hash::Hasher as _;
+        let mut h = fnv::FnvHasher::default();
+        h.write(content);
+        Self {
+            name: name.to_owned(),
+            hash: format!("fnv1a64:{:016x}", h.finish()),
+        }
+    }
+
+    /// The built-in defaults (no config file).
+    pub fn builtin() -> Self {
+        Self::of_file("", b"")
+    }
+}
+
+impl std::fmt::Display for ConfigId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.name.is_empty() {
+            write!(f, "built-in ({})", self.hash)
+        } else {
+            write!(f, "{:?} ({})", self.name, self.hash)
+        }
+    }
+}
+
+/// What a starting controller knows of its run, to check a checkpoint against.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResumeContext {
+    pub snake: u16,
+    pub modules: usize,
+    pub config: ConfigId,
+    /// The last command on the snake's command topic, if a live predecessor delivered one (it
+    /// was not resumed from, or the checkpoint would not be read).
+    pub seen: Option<GaitCommand>,
+}
+
+/// Why a checkpoint was refused: `checkpoint controller-0: duty_pos[0] is 7.5: outside [0, 1]`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("checkpoint {CHECKPOINT_ROLE}-{snake}: {why}")]
+pub struct CheckpointError {
+    /// The snake of the process that refused it.
+    pub snake: u16,
+    pub why: ResumeError,
+}
+
+/// The ILC's checkpoint: its last command, saved before each send, and whose it is. The command
+/// topic's history dies with its publisher, so this is what a controller restarted after a
+/// crash reads.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Checkpoint {
+    pub version: u32,
+    pub role: String,
+    pub config: ConfigId,
     pub snake: u16,
     pub seq: u64,
     pub controller: u8,
@@ -513,10 +600,35 @@ pub struct Checkpoint {
     pub desired_neg: Vec<f64>,
 }
 
+/// The checkpoint in `value` (the JSON the runtime's checkpoint file holds) and what to resume
+/// from it, by the rules of [`Checkpoint::resume`].
+pub fn decode_checkpoint(
+    value: serde_json::Value,
+    ctx: &ResumeContext,
+) -> Result<Resume, CheckpointError> {
+    let refused = |why| CheckpointError {
+        snake: ctx.snake,
+        why,
+    };
+    // The version first: another version may have other fields.
+    match value.get("version") {
+        Some(v) if v.as_u64() == Some(u64::from(CHECKPOINT_VERSION)) => {}
+        Some(v) => return Err(refused(ResumeError::Version(v.to_string()))),
+        None => return Err(refused(ResumeError::Version("missing".into()))),
+    }
+    let c: Checkpoint =
+        serde_json::from_value(value).map_err(|e| refused(ResumeError::Format(e.to_string())))?;
+    c.resume(ctx)
+}
+
 impl Checkpoint {
-    pub fn of_command(c: &GaitCommand) -> Self {
+    /// The checkpoint of command `c`, sent under `config`.
+    pub fn of_command(c: &GaitCommand, config: &ConfigId) -> Self {
         let n = usize::from(c.n_modules).min(MAX_MODULES);
         Self {
+            version: CHECKPOINT_VERSION,
+            role: CHECKPOINT_ROLE.to_owned(),
+            config: config.clone(),
             snake: c.header.snake,
             seq: c.header.seq,
             controller: c.controller,
@@ -530,8 +642,29 @@ impl Checkpoint {
         }
     }
 
-    /// What to resume from, by the rules of [`Resume::from_command`].
-    pub fn resume(&self, snake: u16, modules: usize) -> Result<Resume, ResumeError> {
+    /// What to resume from: a checkpoint of this version, role and config, not behind the last
+    /// command seen on the topic (iteration and seq), whose command passes
+    /// [`Resume::from_command`].
+    pub fn resume(&self, ctx: &ResumeContext) -> Result<Resume, CheckpointError> {
+        self.check(ctx).map_err(|why| CheckpointError {
+            snake: ctx.snake,
+            why,
+        })
+    }
+
+    fn check(&self, ctx: &ResumeContext) -> Result<Resume, ResumeError> {
+        if self.version != CHECKPOINT_VERSION {
+            return Err(ResumeError::Version(self.version.to_string()));
+        }
+        if self.role != CHECKPOINT_ROLE {
+            return Err(ResumeError::Role(self.role.clone()));
+        }
+        if self.config != ctx.config {
+            return Err(ResumeError::Config {
+                got: self.config.clone(),
+                expected: ctx.config.clone(),
+            });
+        }
         let n = self.duty_pos.len();
         if [&self.duty_neg, &self.desired_pos, &self.desired_neg]
             .iter()
@@ -541,7 +674,7 @@ impl Checkpoint {
         }
         let mut c = GaitCommand::new(self.snake, n).map_err(|_| ResumeError::Modules {
             got: n,
-            expected: modules,
+            expected: ctx.modules,
         })?;
         c.header.seq = self.seq;
         c.controller = self.controller;
@@ -552,7 +685,20 @@ impl Checkpoint {
         c.duty_neg[..n].copy_from_slice(&self.duty_neg);
         c.desired_pos[..n].copy_from_slice(&self.desired_pos);
         c.desired_neg[..n].copy_from_slice(&self.desired_neg);
-        Resume::from_command(&c, snake, modules)
+        let r = Resume::from_command(&c, ctx.snake, ctx.modules)?;
+        // The checkpoint is saved before each send: it is never behind what went out.
+        if let Some(seen) = ctx.seen.filter(|s| s.header.snake == ctx.snake) {
+            let behind = |field, got: u64, seen: u64| {
+                (got < seen).then_some(ResumeError::Behind { field, got, seen })
+            };
+            let iteration = (seen.controller == ControllerKind::Ilc as u8)
+                .then(|| behind("iteration", self.iteration.into(), seen.iteration.into()))
+                .flatten();
+            if let Some(e) = iteration.or_else(|| behind("seq", self.seq, seen.header.seq)) {
+                return Err(e);
+            }
+        }
+        Ok(r)
     }
 }
 
@@ -723,18 +869,43 @@ mod tests {
         ));
     }
 
+    fn ctx(snake: u16) -> ResumeContext {
+        ResumeContext {
+            snake,
+            modules: 4,
+            config: ConfigId::of_file("ilc.toml", b"[ilc]\ngain = 0.3\n"),
+            seen: None,
+        }
+    }
+
+    /// The JSON of a checkpoint of `cmd` under [`ctx`]'s config.
+    fn saved(cmd: &GaitCommand) -> serde_json::Value {
+        serde_json::to_value(Checkpoint::of_command(cmd, &ctx(3).config)).unwrap()
+    }
+
+    /// The message of refusing checkpoint JSON `v` in [`ctx`]`(3)`.
+    fn refused(v: serde_json::Value) -> String {
+        decode_checkpoint(v, &ctx(3)).unwrap_err().to_string()
+    }
+
     #[test]
     fn checkpoint_round_trips() {
         let (before, cmd) = learned(4, 0.1);
-        let json = serde_json::to_string(&Checkpoint::of_command(&cmd)).unwrap();
-        let cp: Checkpoint = serde_json::from_str(&json).unwrap();
-        let r = cp.resume(3, 4).unwrap();
+        let json = serde_json::to_string(&saved(&cmd)).unwrap();
+        let r = decode_checkpoint(serde_json::from_str(&json).unwrap(), &ctx(3)).unwrap();
         assert_eq!(used(r.ilc), used(before.ilc_state().unwrap()));
         assert_eq!((r.seq, r.phi), (41, 0.1));
-        assert!(matches!(cp.resume(0, 4), Err(ResumeError::Snake { .. })));
+        let cp: Checkpoint = serde_json::from_str(&json).unwrap();
+        assert_eq!(
+            cp.resume(&ctx(0)).unwrap_err().to_string(),
+            "checkpoint controller-0: it is for snake 3; this controller drives snake 0"
+        );
         let mut short = cp.clone();
         short.desired_neg.pop();
-        assert!(matches!(short.resume(3, 4), Err(ResumeError::Lengths(_))));
+        assert!(matches!(
+            short.resume(&ctx(3)).unwrap_err().why,
+            ResumeError::Lengths(_)
+        ));
         let mut many = cp.clone();
         for v in [
             &mut many.duty_pos,
@@ -745,10 +916,157 @@ mod tests {
             v.resize(MAX_MODULES + 1, 0.5);
         }
         assert!(matches!(
-            many.resume(3, 4),
-            Err(ResumeError::Modules { .. })
+            many.resume(&ctx(3)).unwrap_err().why,
+            ResumeError::Modules { .. }
         ));
         assert!(serde_json::from_str::<Checkpoint>(&json.replace("seq", "sequence")).is_err());
+    }
+
+    #[test]
+    fn forged_duties_and_values_are_refused() {
+        let (_, cmd) = learned(4, 0.1);
+        let mut v = saved(&cmd);
+        v["duty_pos"][0] = 7.5.into();
+        assert_eq!(
+            refused(v),
+            "checkpoint controller-3: duty_pos[0] is 7.5: outside [0, 1]"
+        );
+        let mut v = saved(&cmd);
+        v["duty_neg"][3] = (-0.1).into();
+        assert_eq!(
+            refused(v),
+            "checkpoint controller-3: duty_neg[3] is -0.1: outside [0, 1]"
+        );
+        // JSON has no NaN; a checkpoint built in memory can.
+        let mut cp = Checkpoint::of_command(&cmd, &ctx(3).config);
+        cp.duty_pos[1] = f64::NAN;
+        assert_eq!(
+            cp.resume(&ctx(3)).unwrap_err().to_string(),
+            "checkpoint controller-3: duty_pos[1] is NaN: outside [0, 1]"
+        );
+        let mut v = saved(&cmd);
+        v["desired_pos"][2] = serde_json::Value::Null;
+        assert!(refused(v).starts_with("checkpoint controller-3: not a checkpoint of this format"));
+        // The right count: 3 duties for a controller of 4 modules.
+        let mut v = saved(&cmd);
+        for k in ["duty_pos", "duty_neg", "desired_pos", "desired_neg"] {
+            v[k].as_array_mut().unwrap().pop();
+        }
+        assert_eq!(
+            refused(v),
+            "checkpoint controller-3: it has 3 modules; this controller drives 4"
+        );
+        let mut v = saved(&cmd);
+        v["phi"] = 0.9.into();
+        assert_eq!(
+            refused(v),
+            "checkpoint controller-3: phi[0] is 0.9: outside the ILC's [-0.3, 0.3]"
+        );
+        let mut v = saved(&cmd);
+        v["controller"] = (ControllerKind::Pid as u8).into();
+        assert_eq!(
+            refused(v),
+            "checkpoint controller-3: it came from controller kind 2, not the ILC"
+        );
+    }
+
+    #[test]
+    fn another_version_role_or_config_is_refused() {
+        let (_, cmd) = learned(4, 0.1);
+        let mut v = saved(&cmd);
+        v["version"] = 2.into();
+        assert_eq!(
+            refused(v),
+            "checkpoint controller-3: version 2; this build reads version 1"
+        );
+        let mut v = saved(&cmd);
+        v.as_object_mut().unwrap().remove("version");
+        assert_eq!(
+            refused(v),
+            "checkpoint controller-3: version missing; this build reads version 1"
+        );
+        let mut v = saved(&cmd);
+        v["role"] = "tracker".into();
+        assert_eq!(
+            refused(v),
+            "checkpoint controller-3: role \"tracker\"; this process is \"controller\""
+        );
+        // The same file name with other gains.
+        let mut other = ctx(3);
+        other.config = ConfigId::of_file("ilc.toml", b"[ilc]\ngain = 0.9\n");
+        let e = decode_checkpoint(saved(&cmd), &other)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("checkpoint controller-3: config \"ilc.toml\" (fnv1a64:")
+                && e.contains("this controller runs \"ilc.toml\" (fnv1a64:"),
+            "{e}"
+        );
+        other.config = ConfigId::builtin();
+        assert!(matches!(
+            decode_checkpoint(saved(&cmd), &other).unwrap_err().why,
+            ResumeError::Config { .. }
+        ));
+    }
+
+    #[test]
+    fn a_checkpoint_behind_the_topic_is_refused() {
+        let (_, cmd) = learned(4, 0.1);
+        let mut c = ctx(3);
+        // The live predecessor's last command, not resumed from (its desired amplitude is not a
+        // learned one), is ahead of the file.
+        let mut seen = cmd;
+        seen.iteration = cmd.iteration + 3;
+        seen.header.seq = cmd.header.seq + 90;
+        seen.desired_pos[0] = 0.0;
+        c.seen = Some(seen);
+        assert_eq!(
+            decode_checkpoint(saved(&cmd), &c).unwrap_err().to_string(),
+            "checkpoint controller-3: iteration 4 is behind iteration 7 of the last command on \
+             the topic"
+        );
+        // A PID's commands have no iteration; their seq still counts.
+        seen.controller = ControllerKind::Pid as u8;
+        c.seen = Some(seen);
+        assert_eq!(
+            decode_checkpoint(saved(&cmd), &c).unwrap_err().to_string(),
+            "checkpoint controller-3: seq 41 is behind seq 131 of the last command on the topic"
+        );
+        // The same command as the file (saved before the send), or one of another snake: taken.
+        c.seen = Some(cmd);
+        decode_checkpoint(saved(&cmd), &c).unwrap();
+        seen.header.snake = 1;
+        c.seen = Some(seen);
+        decode_checkpoint(saved(&cmd), &c).unwrap();
+    }
+
+    proptest::proptest! {
+        /// Any duties in [0, 1] are taken as they are; any one outside is refused by name.
+        #[test]
+        fn duties_in_range_are_taken_and_others_named(
+            duties in proptest::collection::vec(0.0f64..=1.0, 8),
+            bad in proptest::prop_oneof![-1e9f64..-1e-9, 1.000_001f64..1e9],
+            at in 0usize..8,
+        ) {
+            let (_, mut cmd) = learned(2, 0.0);
+            cmd.duty_pos[..4].copy_from_slice(&duties[..4]);
+            cmd.duty_neg[..4].copy_from_slice(&duties[4..]);
+            let r = decode_checkpoint(saved(&cmd), &ctx(3)).unwrap();
+            for i in 0..4 {
+                proptest::prop_assert!((f64::from(r.ilc.duty_pos[i]) - duties[i]).abs() < 1e-6);
+                proptest::prop_assert!((f64::from(r.ilc.duty_neg[i]) - duties[4 + i]).abs() < 1e-6);
+            }
+            let (field, i) = if at < 4 { ("duty_pos", at) } else { ("duty_neg", at - 4) };
+            let mut v = saved(&cmd);
+            v[field][i] = bad.into();
+            let e = decode_checkpoint(v, &ctx(3)).unwrap_err();
+            let named = matches!(
+                e.why,
+                ResumeError::Value { field: f, module, value, .. }
+                    if f == field && module == i && value == bad
+            );
+            proptest::prop_assert!(named, "{}", e);
+        }
     }
 
     #[test]

@@ -4,13 +4,15 @@
 //! looks for its predecessor's last command, first on the command topic (history 1, delivered
 //! only while that predecessor still runs and sends, as in a swap), then in the checkpoint the
 //! predecessor saved before each command (after a crash). It resumes from either if it is an
-//! ILC command of this snake with learned values; otherwise it starts fresh. The launcher
-//! removes the checkpoints when a pipeline starts and stops, so none outlives its run.
+//! ILC command of this snake with learned values, and the checkpoint only if it is of this
+//! format, config and snake and not behind the command on the topic; otherwise it starts fresh
+//! (a refused checkpoint is logged at warn with the file and the reason). The launcher removes
+//! the checkpoints when a pipeline starts and stops, so none outlives its run.
 
 use anyhow::{Context, Result};
 use clap::Parser;
 use iceoryx2::service::port_factory::PortFactory as _;
-use srs_controller::{Checkpoint, Controller, ControllerConfig, Resume};
+use srs_controller::{Checkpoint, ConfigId, Controller, ControllerConfig, Resume, ResumeContext};
 use srs_msgs::{GaitCommand, SnakeState, Steering};
 use srs_runtime::{CommonArgs, Flow, Shell, Sub, init_tracing, open_pubsub};
 use std::time::{Duration, Instant};
@@ -35,9 +37,17 @@ pub fn run(
 ) -> Result<()> {
     let args = Args::parse();
     init_tracing(args.common.log_format);
-    let cfg = match &args.common.config {
-        Some(p) => ControllerConfig::load(p)?,
-        None => ControllerConfig::default(),
+    let (cfg, config_id) = match &args.common.config {
+        Some(p) => (
+            ControllerConfig::load(p)?,
+            // The run's identity in the checkpoints: learned under other settings is not resumed.
+            ConfigId::of_file(
+                &p.display().to_string(),
+                &std::fs::read(p)
+                    .with_context(|| format!("reading controller config {}", p.display()))?,
+            ),
+        ),
+        None => (ControllerConfig::default(), ConfigId::builtin()),
     };
     let mut controller = build(&cfg)?;
     let mut shell = Shell::new("controller", implementation, &args.common)?;
@@ -48,9 +58,15 @@ pub fn run(
         .ilc_stage()
         .is_some()
         .then(|| srs_runtime::Checkpoint::new(&args.common.prefix, "controller", snake));
-    let resume = checkpoint
-        .as_ref()
-        .and_then(|c| resume_point(&shell, c, snake, modules));
+    let resume = checkpoint.as_ref().and_then(|c| {
+        let ctx = ResumeContext {
+            snake,
+            modules,
+            config: config_id.clone(),
+            seen: None,
+        };
+        resume_point(&shell, c, ctx)
+    });
     let mut state = shell.subscriber::<SnakeState>()?;
     let mut steering = shell.subscriber::<Steering>()?;
     let mut commands = shell.publisher::<GaitCommand>()?;
@@ -91,7 +107,7 @@ pub fn run(
                 // Before the send, so the checkpoint is never behind what anyone received.
                 cmd.header.seq = commands.seq() + 1;
                 cmd.header.snake = snake;
-                match c.save(&Checkpoint::of_command(&cmd)) {
+                match c.save(&Checkpoint::of_command(&cmd, &config_id)) {
                     Ok(()) => saving = true,
                     Err(e) if saving => {
                         saving = false;
@@ -112,27 +128,29 @@ pub fn run(
 fn resume_point(
     shell: &Shell,
     checkpoint: &srs_runtime::Checkpoint,
-    snake: u16,
-    modules: usize,
+    mut ctx: ResumeContext,
 ) -> Option<(Resume, &'static str)> {
-    match last_command(shell, snake) {
-        Ok(Some(c)) => match Resume::from_command(&c, snake, modules) {
+    match last_command(shell, ctx.snake) {
+        Ok(Some(c)) => match Resume::from_command(&c, ctx.snake, ctx.modules) {
             Ok(r) => return Some((r, "command history")),
-            Err(e) => tracing::info!(reason = %e, "not resuming from the command history"),
+            Err(e) => {
+                tracing::info!(reason = %e, "not resuming from the command history");
+                ctx.seen = Some(c);
+            }
         },
         Ok(None) => {}
         Err(e) => tracing::warn!(error = %format!("{e:#}"), "reading the command history"),
     }
-    let found = match checkpoint.load::<Checkpoint>() {
-        Ok(Some(c)) => c.resume(snake, modules).map_err(anyhow::Error::new),
+    let found = match checkpoint.load::<serde_json::Value>() {
+        Ok(Some(v)) => srs_controller::decode_checkpoint(v, &ctx).map_err(anyhow::Error::new),
         Ok(None) => return None,
         Err(e) => Err(e),
     };
     match found {
         Ok(r) => Some((r, "checkpoint")),
         Err(e) => {
-            tracing::info!(path = %checkpoint.path().display(), reason = %format!("{e:#}"),
-                "not resuming from the checkpoint; starting fresh");
+            tracing::warn!(file = %checkpoint.path().display(), reason = %format!("{e:#}"),
+                "refused the checkpoint; starting cold");
             None
         }
     }
