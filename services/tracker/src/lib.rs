@@ -12,7 +12,10 @@
 //! overshoot after large steering changes (§5.3); it is off by default.
 //!
 //! Warm restart (DESIGN §7): a restarted tracker takes up the path and the waypoint of its
-//! predecessor's [`Checkpoint`] ([`Tracker::resume`]).
+//! predecessor's [`Checkpoint`] ([`Tracker::resume`]), if it is of this format, role, snake and
+//! config and its path and waypoint are ones the tracker could have been following
+//! ([`decode_checkpoint`]). The path stays the current one only while the planner's path of the
+//! same request is the same path: another path of that request replaces it ([`Tracker::follows`]).
 
 use serde::{Deserialize, Serialize};
 use srs_msgs::{Path, PathNode, PathStatus, Pose, TrackStatus, wrap_angle};
@@ -145,7 +148,11 @@ impl Tracker {
         path: &Path,
         resume_at: Option<usize>,
     ) -> Result<bool, TrackerError> {
-        if path.request_id == self.request_id && !self.nodes.is_empty() {
+        // A failed answer to the request being tracked leaves the path as it is.
+        if path.request_id == self.request_id
+            && !self.nodes.is_empty()
+            && (self.follows(path) || path.status() != PathStatus::Ok)
+        {
             return Ok(false);
         }
         let bad = |why: String| TrackerError::BadPath {
@@ -175,6 +182,23 @@ impl Tracker {
         self.current = resume_at.unwrap_or(1).clamp(1, self.nodes.len() - 1);
         self.status = TrackStatus::Tracking;
         Ok(true)
+    }
+
+    /// Whether `path` is the path being tracked: the same request and the same waypoints (to
+    /// 1 nm and 1 nrad: a checkpoint's JSON may round the last digit).
+    pub fn follows(&self, path: &Path) -> bool {
+        let close = |a: &Pose, b: &Pose| {
+            (a.x - b.x).abs() <= 1e-9
+                && (a.y - b.y).abs() <= 1e-9
+                && (a.theta - b.theta).abs() <= 1e-9
+        };
+        path.request_id == self.request_id
+            && path.nodes().len() == self.nodes.len()
+            && path
+                .nodes()
+                .iter()
+                .zip(&self.nodes)
+                .all(|(a, b)| close(&a.pose, &b.pose))
     }
 
     /// Distance from the centroid to the path polyline, m.
@@ -272,21 +296,189 @@ pub struct Progress {
     pub n_waypoints: usize,
 }
 
-/// The tracker's checkpoint: the path it follows and the waypoint it approaches. With it a
-/// restarted tracker carries on at once, whatever became of the path topic's history (it goes
-/// with a restarted planner).
+/// The format of [`Checkpoint`]; a file of any other version is refused.
+pub const CHECKPOINT_VERSION: u32 = 1;
+/// The role name in the checkpoint (and its file name, `tracker-<snake>`).
+pub const CHECKPOINT_ROLE: &str = "tracker";
+
+/// Which configuration a tracker runs: the config file and an FNV-1a hash of its bytes.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConfigId {
+    /// The config file as given (empty: the built-in defaults).
+    pub name: String,
+    /// `fnv1a64:<16 hex digits>` of the file's content.
+    pub hash: String,
+}
+
+impl ConfigId {
+    /// The identity of the config file `name` of these bytes.
+    pub fn of_file(name: &str, content: &[u8]) -> Self {
+        use std::hash::Hasher as _;
+        let mut h = fnv::FnvHasher::default();
+        h.write(content);
+        Self {
+            name: name.to_owned(),
+            hash: format!("fnv1a64:{:016x}", h.finish()),
+        }
+    }
+
+    /// The built-in defaults (no config file).
+    pub fn builtin() -> Self {
+        Self::of_file("", b"")
+    }
+}
+
+impl std::fmt::Display for ConfigId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.name.is_empty() {
+            write!(f, "built-in ({})", self.hash)
+        } else {
+            write!(f, "{:?} ({})", self.name, self.hash)
+        }
+    }
+}
+
+/// Whose checkpoints a tracker writes and reads.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ResumeContext {
+    pub snake: u16,
+    pub config: ConfigId,
+}
+
+/// The tracker's checkpoint: the path it follows and the waypoint it approaches, and whose they
+/// are. With it a restarted tracker carries on at once, whatever became of the path topic's
+/// history (it goes with a restarted planner).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Checkpoint {
+    pub version: u32,
+    pub role: String,
+    pub snake: u16,
+    pub config: ConfigId,
     pub request_id: u64,
     pub waypoint: usize,
     /// The waypoints' poses `[x, y, θ]`, m and rad.
     pub poses: Vec<[f64; 3]>,
 }
 
+/// Why a checkpoint was refused: `checkpoint tracker-0: waypoint 99 is past the path's last
+/// waypoint 2`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("checkpoint {CHECKPOINT_ROLE}-{snake}: {why}")]
+pub struct CheckpointError {
+    /// The snake of the process that refused it.
+    pub snake: u16,
+    pub why: Refusal,
+}
+
+/// The rule a checkpoint broke.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Refusal {
+    #[error("not a checkpoint of this format: {0}")]
+    Format(String),
+    #[error("version {0}; this build reads version {CHECKPOINT_VERSION}")]
+    Version(String),
+    #[error("role {0:?}; this process is {CHECKPOINT_ROLE:?}")]
+    Role(String),
+    #[error("snake {got}; this process tracks snake {expected}")]
+    Snake { got: u16, expected: u16 },
+    #[error("config {got}; this tracker runs {expected}")]
+    Config { got: ConfigId, expected: ConfigId },
+    #[error("the path has {0} waypoints; a path has 2 to {MAX_PATH_NODES}", MAX_PATH_NODES = srs_msgs::MAX_PATH_NODES)]
+    Waypoints(usize),
+    #[error("poses[{node}] = {pose:?} is not finite")]
+    NotFinite { node: usize, pose: [f64; 3] },
+    #[error("waypoint 0 is the path's start; tracking begins at waypoint 1")]
+    StartWaypoint,
+    #[error("waypoint {got} is past the path's last waypoint {last}")]
+    PastTheEnd { got: usize, last: usize },
+}
+
+/// The checkpoint in `value` (the JSON the runtime's checkpoint file holds), if it passes
+/// [`Checkpoint::validate`].
+pub fn decode_checkpoint(
+    value: serde_json::Value,
+    ctx: &ResumeContext,
+) -> Result<Checkpoint, CheckpointError> {
+    let refused = |why| CheckpointError {
+        snake: ctx.snake,
+        why,
+    };
+    // The version first: another version may have other fields.
+    match value.get("version") {
+        Some(v) if v.as_u64() == Some(u64::from(CHECKPOINT_VERSION)) => {}
+        Some(v) => return Err(refused(Refusal::Version(v.to_string()))),
+        None => return Err(refused(Refusal::Version("missing".into()))),
+    }
+    let c: Checkpoint =
+        serde_json::from_value(value).map_err(|e| refused(Refusal::Format(e.to_string())))?;
+    c.validate(ctx)?;
+    Ok(c)
+}
+
+impl Checkpoint {
+    /// Whether this checkpoint is of `ctx`'s format, role, snake and config, with a path the
+    /// tracker can follow (2 to 256 finite waypoints) and a waypoint on it past the start.
+    pub fn validate(&self, ctx: &ResumeContext) -> Result<(), CheckpointError> {
+        self.check(ctx).map_err(|why| CheckpointError {
+            snake: ctx.snake,
+            why,
+        })
+    }
+
+    fn check(&self, ctx: &ResumeContext) -> Result<(), Refusal> {
+        if self.version != CHECKPOINT_VERSION {
+            return Err(Refusal::Version(self.version.to_string()));
+        }
+        if self.role != CHECKPOINT_ROLE {
+            return Err(Refusal::Role(self.role.clone()));
+        }
+        if self.snake != ctx.snake {
+            return Err(Refusal::Snake {
+                got: self.snake,
+                expected: ctx.snake,
+            });
+        }
+        if self.config != ctx.config {
+            return Err(Refusal::Config {
+                got: self.config.clone(),
+                expected: ctx.config.clone(),
+            });
+        }
+        let n = self.poses.len();
+        if !(2..=srs_msgs::MAX_PATH_NODES).contains(&n) {
+            return Err(Refusal::Waypoints(n));
+        }
+        if let Some(node) = self
+            .poses
+            .iter()
+            .position(|p| p.iter().any(|v| !v.is_finite()))
+        {
+            return Err(Refusal::NotFinite {
+                node,
+                pose: self.poses[node],
+            });
+        }
+        match self.waypoint {
+            0 => Err(Refusal::StartWaypoint),
+            w if w >= n => Err(Refusal::PastTheEnd {
+                got: w,
+                last: n - 1,
+            }),
+            _ => Ok(()),
+        }
+    }
+}
+
 impl Tracker {
-    pub fn checkpoint(&self) -> Option<Checkpoint> {
+    /// The checkpoint of the path being tracked, for `ctx`'s snake and config.
+    pub fn checkpoint(&self, ctx: &ResumeContext) -> Option<Checkpoint> {
         (!self.nodes.is_empty()).then(|| Checkpoint {
+            version: CHECKPOINT_VERSION,
+            role: CHECKPOINT_ROLE.to_owned(),
+            snake: ctx.snake,
+            config: ctx.config.clone(),
             request_id: self.request_id,
             waypoint: self.current,
             poses: self
@@ -297,10 +489,11 @@ impl Tracker {
         })
     }
 
-    /// Takes up a checkpoint's path at its waypoint (warm restart), with the checks of
-    /// [`Tracker::set_path`]. The planner's path of the same request is then ignored, not
-    /// started again.
-    pub fn resume(&mut self, cp: &Checkpoint) -> Result<(), TrackerError> {
+    /// Takes up a checkpoint's path at its waypoint (warm restart), if it passes
+    /// [`Checkpoint::validate`]. The planner's path of the same request is then ignored, not
+    /// started again, while it is the same path ([`Tracker::follows`]).
+    pub fn resume(&mut self, cp: &Checkpoint, ctx: &ResumeContext) -> Result<(), CheckpointError> {
+        cp.validate(ctx)?;
         let nodes: Vec<PathNode> = cp
             .poses
             .iter()
@@ -309,11 +502,14 @@ impl Tracker {
                 ..Default::default()
             })
             .collect();
-        let path = Path::new(0, cp.request_id, &nodes).map_err(|e| TrackerError::BadPath {
-            request_id: cp.request_id,
-            why: e.to_string(),
-        })?;
-        self.set_path(&path, Some(cp.waypoint)).map(|_| ())
+        let refused = |why: String| CheckpointError {
+            snake: ctx.snake,
+            why: Refusal::Format(why),
+        };
+        let path = Path::new(0, cp.request_id, &nodes).map_err(|e| refused(e.to_string()))?;
+        self.set_path(&path, Some(cp.waypoint))
+            .map(|_| ())
+            .map_err(|e| refused(e.to_string()))
     }
 }
 
@@ -427,7 +623,7 @@ mod tests {
     fn a_restart_resumes_at_the_saved_waypoint() {
         let mut tr = Tracker::new(TrackerConfig::default()).unwrap();
         assert_eq!(tr.progress(), None);
-        assert_eq!(tr.checkpoint(), None);
+        assert_eq!(tr.checkpoint(&ctx()), None);
         tr.set_path(&straight_path(10), None).unwrap();
         for k in 0..40 {
             tr.update(Pose::new(0.01 * f64::from(k), 0.0, 0.0), f64::from(k) * 0.1)
@@ -441,11 +637,11 @@ mod tests {
                 n_waypoints: 10
             })
         );
-        let json = serde_json::to_string(&tr.checkpoint().unwrap()).unwrap();
-        let cp: Checkpoint = serde_json::from_str(&json).unwrap();
+        let json = serde_json::to_string(&tr.checkpoint(&ctx()).unwrap()).unwrap();
+        let cp = decode_checkpoint(serde_json::from_str(&json).unwrap(), &ctx()).unwrap();
         // A new process goes on at waypoint 4, not 1.
         let mut again = Tracker::new(TrackerConfig::default()).unwrap();
-        again.resume(&cp).unwrap();
+        again.resume(&cp, &ctx()).unwrap();
         assert_eq!(again.progress(), tr.progress());
         let o = again.update(Pose::new(0.39, 0.0, 0.0), 4.0).unwrap();
         assert_eq!((o.waypoint, o.status), (4, TrackStatus::Tracking));
@@ -460,48 +656,169 @@ mod tests {
         assert_eq!(again.progress().unwrap().waypoint, 1);
     }
 
-    #[test]
-    fn a_bad_checkpoint_is_refused() {
-        let cp = Checkpoint {
-            request_id: 7,
-            waypoint: 3,
-            poses: vec![[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.2, f64::NAN, 0.0]],
-        };
+    fn ctx() -> ResumeContext {
+        ResumeContext {
+            snake: 0,
+            config: ConfigId::builtin(),
+        }
+    }
+
+    /// A checkpoint of [`ctx`] at waypoint 3 of the 10-node straight path of request 7.
+    fn checkpoint() -> Checkpoint {
         let mut tr = Tracker::new(TrackerConfig::default()).unwrap();
-        assert!(
-            tr.resume(&cp)
-                .unwrap_err()
-                .to_string()
-                .contains("non-finite")
+        tr.set_path(&straight_path(10), Some(3)).unwrap();
+        tr.checkpoint(&ctx()).unwrap()
+    }
+
+    /// The message of refusing checkpoint JSON `v` in [`ctx`], after which the tracker has no
+    /// path.
+    fn refused(v: serde_json::Value) -> String {
+        let e = decode_checkpoint(v, &ctx()).unwrap_err();
+        e.to_string()
+    }
+
+    fn json(c: &Checkpoint) -> serde_json::Value {
+        serde_json::to_value(c).unwrap()
+    }
+
+    #[test]
+    fn a_bad_path_or_waypoint_is_refused() {
+        let mut cp = checkpoint();
+        cp.poses[2][1] = f64::NAN;
+        let mut tr = Tracker::new(TrackerConfig::default()).unwrap();
+        assert_eq!(
+            tr.resume(&cp, &ctx()).unwrap_err().to_string(),
+            "checkpoint tracker-0: poses[2] = [0.24, NaN, 0.0] is not finite"
         );
         let one = Checkpoint {
             poses: vec![[0.0; 3]],
-            ..cp.clone()
+            ..checkpoint()
         };
-        assert!(tr.resume(&one).is_err());
+        assert_eq!(
+            refused(json(&one)),
+            "checkpoint tracker-0: the path has 1 waypoints; a path has 2 to 256"
+        );
         let huge = Checkpoint {
             poses: vec![[0.0; 3]; srs_msgs::MAX_PATH_NODES + 1],
-            ..cp.clone()
+            ..checkpoint()
         };
-        assert!(tr.resume(&huge).is_err());
+        assert!(matches!(
+            tr.resume(&huge, &ctx()).unwrap_err().why,
+            Refusal::Waypoints(257)
+        ));
         assert_eq!(tr.progress(), None);
-        // A waypoint past the end is the last one.
-        let past = Checkpoint {
-            waypoint: 99,
-            poses: vec![[0.0; 3], [0.1, 0.0, 0.0], [0.2, 0.0, 0.0]],
-            ..cp
-        };
-        tr.resume(&past).unwrap();
-        assert_eq!(tr.progress().unwrap().waypoint, 2);
-        for garbage in ["", "{\"request_id\": -1}", "{\"waypoint\": \"a\"}"] {
+        // A waypoint past the end is not the last one: the file is not what a tracker wrote.
+        let mut v = json(&checkpoint());
+        v["waypoint"] = 99.into();
+        assert_eq!(
+            refused(v),
+            "checkpoint tracker-0: waypoint 99 is past the path's last waypoint 9"
+        );
+        let mut v = json(&checkpoint());
+        v["waypoint"] = 10.into();
+        assert!(refused(v).ends_with("waypoint 10 is past the path's last waypoint 9"));
+        let mut v = json(&checkpoint());
+        v["waypoint"] = 0.into();
+        assert_eq!(
+            refused(v),
+            "checkpoint tracker-0: waypoint 0 is the path's start; tracking begins at waypoint 1"
+        );
+        for garbage in [
+            serde_json::json!({"version": 1, "request_id": -1}),
+            serde_json::json!({"version": 1, "waypoint": "a"}),
+        ] {
             assert!(
-                serde_json::from_str::<Checkpoint>(garbage).is_err(),
-                "{garbage}"
+                refused(garbage)
+                    .starts_with("checkpoint tracker-0: not a checkpoint of this format")
             );
         }
     }
 
+    #[test]
+    fn another_version_role_snake_or_config_is_refused() {
+        let mut v = json(&checkpoint());
+        v["version"] = 0.into();
+        assert_eq!(
+            refused(v),
+            "checkpoint tracker-0: version 0; this build reads version 1"
+        );
+        // The format before versions.
+        let old =
+            serde_json::json!({"request_id": 7, "waypoint": 3, "poses": [[0, 0, 0], [1, 0, 0]]});
+        assert_eq!(
+            refused(old),
+            "checkpoint tracker-0: version missing; this build reads version 1"
+        );
+        let mut v = json(&checkpoint());
+        v["role"] = "link-sim".into();
+        assert_eq!(
+            refused(v),
+            "checkpoint tracker-0: role \"link-sim\"; this process is \"tracker\""
+        );
+        let mut v = json(&checkpoint());
+        v["snake"] = 2.into();
+        assert_eq!(
+            refused(v),
+            "checkpoint tracker-0: snake 2; this process tracks snake 0"
+        );
+        let other = ResumeContext {
+            snake: 0,
+            config: ConfigId::of_file("tracker.toml", b"proximity = 0.1\n"),
+        };
+        let e = decode_checkpoint(json(&checkpoint()), &other)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("checkpoint tracker-0: config built-in (fnv1a64:")
+                && e.contains("this tracker runs \"tracker.toml\" (fnv1a64:"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn the_planners_other_path_of_the_request_replaces_a_resumed_one() {
+        // A checkpoint whose poses are not the planner's path of request 7 (edited, or the
+        // planner answered the request otherwise since).
+        let mut cp = checkpoint();
+        cp.poses[5][1] = 0.4;
+        let mut tr = Tracker::new(TrackerConfig::default()).unwrap();
+        tr.resume(&cp, &ctx()).unwrap();
+        let planned = straight_path(10);
+        assert!(!tr.follows(&planned));
+        assert!(tr.set_path(&planned, None).unwrap());
+        assert_eq!(tr.progress().unwrap().waypoint, 1);
+        assert!(tr.follows(&planned));
+        // The same path again, or a failed answer to the same request, changes nothing.
+        assert!(!tr.set_path(&planned, None).unwrap());
+        assert!(!tr.set_path(&Path::failed(0, 7, "timed out"), None).unwrap());
+        // The checkpoint's own path after a JSON round trip is the planner's path.
+        let cp = decode_checkpoint(json(&checkpoint()), &ctx()).unwrap();
+        let mut tr = Tracker::new(TrackerConfig::default()).unwrap();
+        tr.resume(&cp, &ctx()).unwrap();
+        assert!(tr.follows(&planned));
+        assert!(!tr.set_path(&planned, None).unwrap());
+        assert_eq!(tr.progress().unwrap().waypoint, 3);
+    }
+
     proptest! {
+        /// Every waypoint on the path past the start is resumed at; every other one is refused.
+        #[test]
+        fn a_waypoint_is_taken_only_on_the_path(n in 2usize..40, w in 0usize..80) {
+            let mut tr = Tracker::new(TrackerConfig::default()).unwrap();
+            tr.set_path(&straight_path(n), None).unwrap();
+            let mut cp = tr.checkpoint(&ctx()).unwrap();
+            cp.waypoint = w;
+            let mut tr = Tracker::new(TrackerConfig::default()).unwrap();
+            let r = tr.resume(&cp, &ctx());
+            if (1..n).contains(&w) {
+                prop_assert!(r.is_ok());
+                prop_assert_eq!(tr.progress().unwrap().waypoint, w);
+            } else {
+                prop_assert!(r.is_err());
+                prop_assert_eq!(tr.progress(), None);
+            }
+        }
+
         #[test]
         fn phi_is_always_in_range(x in -5.0f64..5.0, y in -5.0f64..5.0, th in -10.0f64..10.0) {
             let mut tr = Tracker::new(TrackerConfig { max_cross_track: 100.0, ..Default::default() }).unwrap();

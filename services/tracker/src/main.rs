@@ -3,13 +3,16 @@
 //! Warm restart (DESIGN §7): the tracker saves its path and waypoint in its checkpoint whenever
 //! the waypoint changes; a restarted tracker takes them up before its first step, so it steers on
 //! from that waypoint at once, without waiting for the planner to send the path again (steering
-//! has no history, and a topic's history dies with its publisher).
+//! has no history, and a topic's history dies with its publisher). A checkpoint of another
+//! format, snake or config, or with a path or waypoint the tracker cannot have been following, is
+//! refused (logged at warn with the file and the reason) and the tracker waits for the planner's
+//! path; a planner's path of the same request that is not the checkpoint's path replaces it.
 
 use anyhow::{Context, Result};
 use clap::Parser;
 use srs_msgs::{Path, SnakeState, Steering};
 use srs_runtime::{CommonArgs, Flow, Shell, init_tracing};
-use srs_tracker::{Checkpoint, Progress, Tracker, TrackerConfig};
+use srs_tracker::{ConfigId, Progress, ResumeContext, Tracker, TrackerConfig};
 
 #[derive(Parser)]
 #[command(
@@ -27,14 +30,23 @@ struct Args {
 fn main() -> Result<()> {
     let args = Args::parse();
     init_tracing(args.common.log_format);
-    let mut cfg = match &args.common.config {
+    // The config file's identity is the run's in the checkpoints.
+    let (mut cfg, config) = match &args.common.config {
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .with_context(|| format!("reading tracker config {}", p.display()))?;
-            toml::from_str::<TrackerConfig>(&text)
-                .with_context(|| format!("parsing tracker config {}", p.display()))?
+            let cfg = toml::from_str::<TrackerConfig>(&text)
+                .with_context(|| format!("parsing tracker config {}", p.display()))?;
+            (
+                cfg,
+                ConfigId::of_file(&p.display().to_string(), text.as_bytes()),
+            )
         }
-        None => TrackerConfig::default(),
+        None => (TrackerConfig::default(), ConfigId::builtin()),
+    };
+    let run = ResumeContext {
+        snake: args.common.snake,
+        config,
     };
     if args.phi_rate_limit.is_some() {
         cfg.phi_rate_limit = args.phi_rate_limit;
@@ -42,7 +54,7 @@ fn main() -> Result<()> {
     let mut tracker = Tracker::new(cfg)?;
     let checkpoint =
         srs_runtime::Checkpoint::new(&args.common.prefix, "tracker", args.common.snake);
-    resume(&mut tracker, &checkpoint);
+    resume(&mut tracker, &checkpoint, &run);
     let mut shell = Shell::new("tracker", "waypoint", &args.common)?;
     let mut paths = shell.subscriber::<Path>()?;
     let mut states = shell.subscriber::<SnakeState>()?;
@@ -55,6 +67,17 @@ fn main() -> Result<()> {
         while let Some(p) = paths.recv()? {
             if refused == Some((p.request_id, p.status)) {
                 continue;
+            }
+            if p.request_id == tracker.request_id()
+                && p.status() == srs_msgs::PathStatus::Ok
+                && tracker.progress().is_some()
+                && !tracker.follows(&p)
+            {
+                tracing::warn!(
+                    request_id = p.request_id,
+                    "the planner's path of the request is not the one being tracked (the \
+                     checkpoint's); tracking the planner's from its start"
+                );
             }
             match tracker.set_path(&p, None) {
                 Ok(true) => tracing::info!(
@@ -95,7 +118,7 @@ fn main() -> Result<()> {
         // Saved only when the waypoint or the path changes.
         let progress = tracker.progress();
         if progress != saved
-            && let Some(cp) = tracker.checkpoint()
+            && let Some(cp) = tracker.checkpoint(&run)
         {
             if let Err(e) = checkpoint.save(&cp) {
                 ctx.report_error(&e.context("a restart will wait for the planner's path"));
@@ -106,10 +129,12 @@ fn main() -> Result<()> {
     })
 }
 
-/// Takes up the path and waypoint a predecessor saved in this run, if any.
-fn resume(tracker: &mut Tracker, checkpoint: &srs_runtime::Checkpoint) {
-    let found = match checkpoint.load::<Checkpoint>() {
-        Ok(Some(cp)) => tracker.resume(&cp).map_err(anyhow::Error::new),
+/// Takes up the path and waypoint a predecessor saved in this run, if any and if valid.
+fn resume(tracker: &mut Tracker, checkpoint: &srs_runtime::Checkpoint, ctx: &ResumeContext) {
+    let found = match checkpoint.load::<serde_json::Value>() {
+        Ok(Some(v)) => srs_tracker::decode_checkpoint(v, ctx)
+            .and_then(|cp| tracker.resume(&cp, ctx))
+            .map_err(anyhow::Error::new),
         Ok(None) => return,
         Err(e) => Err(e),
     };
@@ -121,7 +146,7 @@ fn resume(tracker: &mut Tracker, checkpoint: &srs_runtime::Checkpoint) {
             p.waypoint
         ),
         (Ok(()), None) => {}
-        (Err(e), _) => tracing::info!(reason = %format!("{e:#}"),
-            "not resuming from the checkpoint; waiting for a path"),
+        (Err(e), _) => tracing::warn!(file = %checkpoint.path().display(),
+            reason = %format!("{e:#}"), "refused the checkpoint; waiting for the planner's path"),
     }
 }
