@@ -2,6 +2,10 @@
 //! The ILC resumes its learned duties and iteration, the tracker its waypoint, and a restarted
 //! planner answers the current request again so the path topic holds its path.
 //!
+//! A checkpoint is not trusted: one replaced with a state the role cannot have been in (a sim
+//! pose outside the arena, ILC duties above 1) is refused, said so in the role's log, and the
+//! restarted role starts cold.
+//!
 //! Messages are read in the test with raw iceoryx2 subscribers, whose samples name their
 //! publisher: the first sample from a new publisher is the restarted process's first word.
 
@@ -12,10 +16,10 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use srs_e2e::*;
 use srs_msgs::{
-    GaitCommand, Heartbeat, Message, Path, PathStatus, PlanRequest, RoleState, SnakeState,
-    Steering, TrackStatus,
+    GaitCommand, Heartbeat, Message, MocapFrame, Path, PathStatus, PlanRequest, RoleState,
+    SnakeState, Steering, TrackStatus,
 };
-use srs_runtime::{Sub, iox_config, now_ns, open_pubsub};
+use srs_runtime::{Checkpoint, Sub, iox_config, now_ns, open_pubsub};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
@@ -91,7 +95,11 @@ fn stop(mut launcher: Proc, prefix: &str) {
     let left = leftover_files(prefix);
     assert!(left.is_empty(), "files left behind: {left:?}");
     // The run's checkpoints go with it (srs_runtime::Checkpoint's directory).
-    let state = std::env::temp_dir().join("srs-state").join(prefix);
+    let state = Checkpoint::new(prefix, "link-sim", 0)
+        .path()
+        .parent()
+        .expect("a checkpoint file is in a directory")
+        .to_owned();
     assert!(
         !state.exists(),
         "checkpoints left behind in {}",
@@ -405,6 +413,170 @@ depends_on = ["sensing"]
     assert!(
         text.contains("resumed tracking at waypoint"),
         "no resume in the log:\n{text}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Replaces the checkpoint of `role` (snake 0) with its current content changed by `forge`,
+/// while the process that writes it is stopped, then kills that process. The forged state goes
+/// through `srs_runtime::Checkpoint::save`, so it is in whatever envelope the runtime writes.
+fn forge_and_kill(prefix: &str, role: &str, pid: u32, forge: impl FnOnce(&mut serde_json::Value)) {
+    let checkpoint = Checkpoint::new(prefix, role, 0);
+    let mut state = wait_for(Duration::from_secs(20), || {
+        checkpoint.load::<serde_json::Value>().ok().flatten()
+    })
+    .unwrap_or_else(|| panic!("no checkpoint at {}", checkpoint.path().display()));
+    // Stopped, it cannot save over the forgery before it dies.
+    signal(pid, libc::SIGSTOP);
+    state = checkpoint
+        .load::<serde_json::Value>()
+        .unwrap()
+        .unwrap_or(state);
+    forge(&mut state);
+    checkpoint.save(&state).unwrap();
+    signal(pid, libc::SIGKILL);
+}
+
+/// The log lines of `role` that refuse its checkpoint.
+fn refusals(log: &std::path::Path, role: &str) -> Vec<String> {
+    log_lines(log, role, "refused the checkpoint")
+}
+
+#[test]
+fn a_sim_checkpoint_outside_the_arena_is_refused() {
+    let prefix = unique_prefix("warm_forged_sim");
+    let dir = std::env::temp_dir().join(&prefix);
+    std::fs::create_dir_all(&dir).unwrap();
+    let pipeline = dir.join("sim.toml");
+    std::fs::write(
+        &pipeline,
+        format!(
+            r#"
+name = "forged-sim"
+[[role]]
+name = "link"
+implementation = "sim"
+binary = "srs-sim"
+args = ["--scenario", "{d}/scenarios/fig10a.toml", "--speed", "4"]
+"#,
+            d = deploy_dir().display()
+        ),
+    )
+    .unwrap();
+    let scenario =
+        srs_scenario::Scenario::load(deploy_dir().join("scenarios/fig10a.toml")).unwrap();
+    let (arena, start) = (scenario.arena.unwrap(), scenario.start.unwrap());
+    let log = dir.join("pipeline.log");
+    let launcher = launch_logged(&pipeline, &prefix, &["--clock", "source"], &log);
+    {
+        let node = test_node(&prefix);
+        let mut hb = Sub::<Heartbeat>::open(&node, 0).unwrap();
+        let mocap = Tap::<MocapFrame>::new(&node);
+        let mut roles = Roles::default();
+        let pid = wait_for(Duration::from_secs(30), || {
+            roles.update(&mut hb);
+            roles.ready_pid("link")
+        })
+        .expect("no sim heartbeat");
+        let (old, _) = wait_for(Duration::from_secs(20), || mocap.recv()).expect("no mocap");
+        forge_and_kill(&prefix, "link-sim", pid, |v| {
+            v["x"] = 42.0.into();
+            v["y"] = (-17.0).into();
+        });
+        roles.wait_restart(&mut hb, "link", pid);
+        let (_, first) = wait_for(Duration::from_secs(20), || {
+            std::iter::from_fn(|| mocap.recv()).find(|(origin, _)| *origin != old)
+        })
+        .expect("no mocap from the restarted sim");
+        let markers = &first.markers[..usize::from(first.n_markers)];
+        let n = markers.len() as f64;
+        let (cx, cy) = (
+            markers.iter().map(|m| m[0]).sum::<f64>() / n,
+            markers.iter().map(|m| m[1]).sum::<f64>() / n,
+        );
+        eprintln!(
+            "sim: checkpoint forged to (42, -17); the restarted sim's first markers are centred \
+             at ({cx:.3}, {cy:.3}), the scenario starts at ({}, {})",
+            start.x, start.y
+        );
+        assert!(
+            markers.iter().all(|m| arena.contains(*m)),
+            "the restarted sim is outside the arena: {markers:?}"
+        );
+        assert!(
+            (cx - start.x).hypot(cy - start.y) < 0.3,
+            "the restarted sim is not at the scenario's start: ({cx}, {cy})"
+        );
+    }
+    stop(launcher, &prefix);
+    let lines = refusals(&log, "link");
+    eprintln!("{}", lines.join("\n"));
+    assert!(
+        lines.iter().any(|l| l.contains("WARN")
+            && l.contains("link-sim-0.json")
+            && l.contains("checkpoint link-sim-0: pose x = 42 m is outside the arena [0, 4] m")),
+        "no refusal in the sim's log:\n{}",
+        std::fs::read_to_string(&log).unwrap()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn forged_ilc_duties_are_refused() {
+    let prefix = unique_prefix("warm_forged_ilc");
+    let dir = std::env::temp_dir().join(&prefix);
+    std::fs::create_dir_all(&dir).unwrap();
+    let pipeline = write_ilc_pipeline(&dir, "forged-ilc");
+    let log = dir.join("pipeline.log");
+    let launcher = launch_logged(&pipeline, &prefix, &["--clock", "source"], &log);
+    {
+        let node = test_node(&prefix);
+        let mut hb = Sub::<Heartbeat>::open(&node, 0).unwrap();
+        let commands = Tap::<GaitCommand>::new(&node);
+        let mut roles = Roles::default();
+        // Learned something: a warm restart would resume at iteration 2 or later.
+        let (old, _) = wait_for(Duration::from_secs(60), || {
+            std::iter::from_fn(|| commands.recv()).find(|(_, c)| c.iteration >= 2)
+        })
+        .expect("the ILC never reached 2 iterations");
+        let pid = wait_for(Duration::from_secs(10), || {
+            roles.update(&mut hb);
+            roles.ready_pid("controller")
+        })
+        .expect("no controller heartbeat");
+        forge_and_kill(&prefix, "controller", pid, |v| {
+            v["duty_pos"][0] = 7.5.into();
+        });
+        roles.wait_restart(&mut hb, "controller", pid);
+        let (_, first) = wait_for(Duration::from_secs(20), || {
+            std::iter::from_fn(|| commands.recv()).find(|(origin, _)| *origin != old)
+        })
+        .expect("no command from the restarted controller");
+        eprintln!(
+            "ILC: checkpoint forged to duty_pos[0] = 7.5; the restarted ILC's first command: \
+             iteration {}, duties {:?} / {:?}",
+            first.iteration,
+            &first.duty_pos[..4],
+            &first.duty_neg[..4]
+        );
+        assert_eq!(first.iteration, 0, "the forged checkpoint was resumed");
+        assert!(
+            first.duty_pos[..4]
+                .iter()
+                .chain(&first.duty_neg[..4])
+                .all(|d| (0.0..=1.0).contains(d)),
+            "duties outside [0, 1] were sent"
+        );
+    }
+    stop(launcher, &prefix);
+    let lines = refusals(&log, "controller");
+    eprintln!("{}", lines.join("\n"));
+    assert!(
+        lines.iter().any(|l| l.contains("WARN")
+            && l.contains("controller-0.json")
+            && l.contains("checkpoint controller-0: duty_pos[0] is 7.5: outside [0, 1]")),
+        "no refusal in the controller's log:\n{}",
+        std::fs::read_to_string(&log).unwrap()
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
