@@ -245,22 +245,34 @@ impl Requester {
     }
 }
 
-#[test]
-fn tracker_and_planner_resume_the_navigation() {
-    let prefix = unique_prefix("warm_nav");
-    let dir = std::env::temp_dir().join(&prefix);
-    std::fs::create_dir_all(&dir).unwrap();
-    let pipeline = dir.join("navigate.toml");
-    std::fs::write(
-        &pipeline,
-        format!(
-            r#"
-name = "warm-navigate"
+/// The simulator role on fig10a at 4× real time (`{d}`: the deploy directory).
+const FIG10A_SIM: &str = r#"
 [[role]]
 name = "link"
 implementation = "sim"
 binary = "srs-sim"
 args = ["--scenario", "{d}/scenarios/fig10a.toml", "--speed", "4"]
+"#;
+
+/// Writes `dir/<name>.toml`, a pipeline of `roles` (`[[role]]` tables in which `{d}` stands for
+/// the deploy directory), and returns its path.
+fn write_pipeline(dir: &std::path::Path, name: &str, roles: &str) -> std::path::PathBuf {
+    let pipeline = dir.join(format!("{name}.toml"));
+    let roles = roles.replace("{d}", &deploy_dir().display().to_string());
+    std::fs::write(&pipeline, format!("name = \"{name}\"\n{roles}")).unwrap();
+    pipeline
+}
+
+#[test]
+fn tracker_and_planner_resume_the_navigation() {
+    let prefix = unique_prefix("warm_nav");
+    let dir = std::env::temp_dir().join(&prefix);
+    std::fs::create_dir_all(&dir).unwrap();
+    let pipeline = write_pipeline(
+        &dir,
+        "warm-navigate",
+        &(FIG10A_SIM.to_owned()
+            + r#"
 [[role]]
 name = "sensing"
 binary = "srs-sensing"
@@ -281,11 +293,8 @@ implementation = "ilc"
 binary = "srs-ilc"
 config = "{d}/config/navigate-ilc.toml"
 depends_on = ["sensing"]
-"#,
-            d = deploy_dir().display()
-        ),
-    )
-    .unwrap();
+"#),
+    );
     let log = dir.join("pipeline.log");
     let launcher = launch_logged(&pipeline, &prefix, &["--clock", "source"], &log);
     {
@@ -447,22 +456,7 @@ fn a_sim_checkpoint_outside_the_arena_is_refused() {
     let prefix = unique_prefix("warm_forged_sim");
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
-    let pipeline = dir.join("sim.toml");
-    std::fs::write(
-        &pipeline,
-        format!(
-            r#"
-name = "forged-sim"
-[[role]]
-name = "link"
-implementation = "sim"
-binary = "srs-sim"
-args = ["--scenario", "{d}/scenarios/fig10a.toml", "--speed", "4"]
-"#,
-            d = deploy_dir().display()
-        ),
-    )
-    .unwrap();
+    let pipeline = write_pipeline(&dir, "forged-sim", FIG10A_SIM);
     let scenario =
         srs_scenario::Scenario::load(deploy_dir().join("scenarios/fig10a.toml")).unwrap();
     let (arena, start) = (scenario.arena.unwrap(), scenario.start.unwrap());
