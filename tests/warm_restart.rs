@@ -472,14 +472,39 @@ fn a_sim_checkpoint_outside_the_arena_is_refused() {
             roles.ready_pid("link")
         })
         .expect("no sim heartbeat");
-        let (old, _) = wait_for(Duration::from_secs(20), || mocap.recv()).expect("no mocap");
+        let (first_origin, _) =
+            wait_for(Duration::from_secs(20), || mocap.recv()).expect("no mocap");
+        // A genuine checkpoint is resumed from.
+        wait_for(Duration::from_secs(20), || {
+            Checkpoint::new(&prefix, "link-sim", 0)
+                .load::<serde_json::Value>()
+                .ok()
+                .flatten()
+        })
+        .expect("no sim checkpoint");
+        signal(pid, libc::SIGKILL);
+        let pid = roles.wait_restart(&mut hb, "link", pid);
+        wait_for(Duration::from_secs(10), || {
+            let resumed = log_lines(&log, "link", "resumed from the checkpoint");
+            (!resumed.is_empty()).then_some(())
+        })
+        .expect("the sim did not resume from its own checkpoint");
+        assert!(
+            refusals(&log, "link").is_empty(),
+            "a genuine checkpoint was refused"
+        );
+        // Then one forged to a pose outside the arena is not.
+        let (old, _) = wait_for(Duration::from_secs(20), || {
+            std::iter::from_fn(|| mocap.recv()).find(|(o, _)| *o != first_origin)
+        })
+        .expect("no mocap from the resumed sim");
         forge_and_kill(&prefix, "link-sim", pid, |v| {
             v["x"] = 42.0.into();
             v["y"] = (-17.0).into();
         });
         roles.wait_restart(&mut hb, "link", pid);
         let (_, first) = wait_for(Duration::from_secs(20), || {
-            std::iter::from_fn(|| mocap.recv()).find(|(origin, _)| *origin != old)
+            std::iter::from_fn(|| mocap.recv()).find(|(o, _)| *o != old && *o != first_origin)
         })
         .expect("no mocap from the restarted sim");
         let markers = &first.markers[..usize::from(first.n_markers)];
