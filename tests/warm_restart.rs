@@ -3,7 +3,7 @@
 //! planner answers the current request again so the path topic holds its path.
 //!
 //! A checkpoint is not trusted: one replaced with a state the role cannot have been in (a sim
-//! pose outside the arena, ILC duties above 1) is refused, said so in the role's log, and the
+//! pose outside the arena, ILC duties above 1, a tracker waypoint past its path) is refused, said so in the role's log, and the
 //! restarted role starts cold.
 //!
 //! Messages are read in the test with raw iceoryx2 subscribers, whose samples name their
@@ -401,7 +401,7 @@ depends_on = ["sensing"]
         assert_ne!(origin, planner_origin, "a path of the killed planner");
         assert_eq!(again.request_id, request_id);
         assert_eq!(again.status(), PathStatus::Ok);
-        let (_, later) = wait_for(Duration::from_secs(10), || {
+        let (resumed_origin, later) = wait_for(Duration::from_secs(10), || {
             let mut newest = None;
             while let Some(s) = steering.recv() {
                 newest = Some(s);
@@ -416,12 +416,48 @@ depends_on = ["sensing"]
             later.waypoint,
             after.waypoint
         );
+
+        // 3. The tracker once more, its checkpoint forged to a waypoint past the path's end: it
+        // is refused, and the restarted tracker takes up the planner's path from its start,
+        // skipping the waypoints the snake has passed (not steering for the goal at once).
+        roles.update(&mut hb);
+        let tracker = roles.ready_pid("tracker").expect("no tracker heartbeat");
+        forge_and_kill(&prefix, "tracker", tracker, |v| v["waypoint"] = 99.into());
+        roles.wait_restart(&mut hb, "tracker", tracker);
+        let (_, cold) = wait_for(Duration::from_secs(20), || {
+            std::iter::from_fn(|| steering.recv()).find(|(o, s)| {
+                *o != tracker_origin
+                    && *o != resumed_origin
+                    && TrackStatus::from_u8(s.status) == TrackStatus::Tracking
+            })
+        })
+        .expect("the restarted tracker never tracked the planner's path");
+        eprintln!(
+            "tracker: checkpoint forged to waypoint 99; the restarted tracker tracks request {} \
+             at waypoint {} of {} (was at {})",
+            cold.request_id, cold.waypoint, cold.n_waypoints, later.waypoint
+        );
+        assert_eq!(cold.request_id, request_id);
+        assert!(
+            cold.waypoint + 1 < cold.n_waypoints,
+            "the restarted tracker steers for the last waypoint {} of {}",
+            cold.waypoint,
+            cold.n_waypoints
+        );
     }
     stop(launcher, &prefix);
     let text = std::fs::read_to_string(&log).unwrap();
     assert!(
         text.contains("resumed tracking at waypoint"),
         "no resume in the log:\n{text}"
+    );
+    let lines = refusals(&log, "tracker");
+    eprintln!("{}", lines.join("\n"));
+    assert!(
+        lines.iter().any(|l| l.contains("WARN")
+            && l.contains("tracker-0.json")
+            && l.contains("checkpoint tracker-0: waypoint 99 is past the path's last waypoint")),
+        "no refusal in the tracker's log:\n{text}"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
