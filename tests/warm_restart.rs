@@ -451,13 +451,11 @@ depends_on = ["sensing"]
         text.contains("resumed tracking at waypoint"),
         "no resume in the log:\n{text}"
     );
-    let lines = refusals(&log, "tracker");
-    eprintln!("{}", lines.join("\n"));
-    assert!(
-        lines.iter().any(|l| l.contains("WARN")
-            && l.contains("tracker-0.json")
-            && l.contains("checkpoint tracker-0: waypoint 99 is past the path's last waypoint")),
-        "no refusal in the tracker's log:\n{text}"
+    assert_refused(
+        &log,
+        &prefix,
+        ("tracker", "tracker"),
+        "checkpoint tracker-0: waypoint 99 is past the path's last waypoint",
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -485,6 +483,27 @@ fn forge_and_kill(prefix: &str, role: &str, pid: u32, forge: impl FnOnce(&mut se
 /// The log lines of `role` that refuse its checkpoint.
 fn refusals(log: &std::path::Path, role: &str) -> Vec<String> {
     log_lines(log, role, "refused the checkpoint")
+}
+
+/// That the pipeline log has a warning of `role` refusing the checkpoint of `checkpoint_role`
+/// (snake 0), naming its file and `reason`.
+fn assert_refused(
+    log: &std::path::Path,
+    prefix: &str,
+    (role, checkpoint_role): (&str, &str),
+    reason: &str,
+) {
+    let file = Checkpoint::new(prefix, checkpoint_role, 0);
+    let file = file.path().display().to_string();
+    let lines = refusals(log, role);
+    eprintln!("{}", lines.join("\n"));
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("WARN") && l.contains(&file) && l.contains(reason)),
+        "no refusal of {file} ({reason}) in the {role}'s log:\n{}",
+        std::fs::read_to_string(log).unwrap_or_default()
+    );
 }
 
 #[test]
@@ -564,14 +583,11 @@ fn a_sim_checkpoint_outside_the_arena_is_refused() {
         );
     }
     stop(launcher, &prefix);
-    let lines = refusals(&log, "link");
-    eprintln!("{}", lines.join("\n"));
-    assert!(
-        lines.iter().any(|l| l.contains("WARN")
-            && l.contains("link-sim-0.json")
-            && l.contains("checkpoint link-sim-0: pose x = 42 m is outside the arena [0, 4] m")),
-        "no refusal in the sim's log:\n{}",
-        std::fs::read_to_string(&log).unwrap()
+    assert_refused(
+        &log,
+        &prefix,
+        ("link", "link-sim"),
+        "checkpoint link-sim-0: pose x = 42 m is outside the arena [0, 4] m",
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -624,14 +640,11 @@ fn forged_ilc_duties_are_refused() {
         );
     }
     stop(launcher, &prefix);
-    let lines = refusals(&log, "controller");
-    eprintln!("{}", lines.join("\n"));
-    assert!(
-        lines.iter().any(|l| l.contains("WARN")
-            && l.contains("controller-0.json")
-            && l.contains("checkpoint controller-0: duty_pos[0] is 7.5: outside [0, 1]")),
-        "no refusal in the controller's log:\n{}",
-        std::fs::read_to_string(&log).unwrap()
+    assert_refused(
+        &log,
+        &prefix,
+        ("controller", "controller"),
+        "checkpoint controller-0: duty_pos[0] is 7.5: outside [0, 1]",
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
