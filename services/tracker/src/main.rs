@@ -30,27 +30,25 @@ struct Args {
 fn main() -> Result<()> {
     let args = Args::parse();
     init_tracing(args.common.log_format);
-    // The config file's identity is the run's in the checkpoints.
-    let (mut cfg, config) = match &args.common.config {
+    let (mut cfg, name, mut text) = match &args.common.config {
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .with_context(|| format!("reading tracker config {}", p.display()))?;
             let cfg = toml::from_str::<TrackerConfig>(&text)
                 .with_context(|| format!("parsing tracker config {}", p.display()))?;
-            (
-                cfg,
-                ConfigId::of_file(&p.display().to_string(), text.as_bytes()),
-            )
+            (cfg, p.display().to_string(), text)
         }
-        None => (TrackerConfig::default(), ConfigId::builtin()),
+        None => (TrackerConfig::default(), String::new(), String::new()),
     };
+    if let Some(r) = args.phi_rate_limit {
+        cfg.phi_rate_limit = Some(r);
+        text.push_str(&format!("\n# --phi-rate-limit {r:?}"));
+    }
+    // The config's identity (the file and the flag) is the run's in the checkpoints.
     let run = ResumeContext {
         snake: args.common.snake,
-        config,
+        config: ConfigId::of_file(&name, text.as_bytes()),
     };
-    if args.phi_rate_limit.is_some() {
-        cfg.phi_rate_limit = args.phi_rate_limit;
-    }
     let mut tracker = Tracker::new(cfg)?;
     let checkpoint =
         srs_runtime::Checkpoint::new(&args.common.prefix, "tracker", args.common.snake);
