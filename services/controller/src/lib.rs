@@ -593,11 +593,28 @@ pub struct Checkpoint {
     pub controller: u8,
     pub iteration: u32,
     pub enable: bool,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub phi: f64,
+    #[serde(deserialize_with = "f64s_or_nan")]
     pub duty_pos: Vec<f64>,
+    #[serde(deserialize_with = "f64s_or_nan")]
     pub duty_neg: Vec<f64>,
+    #[serde(deserialize_with = "f64s_or_nan")]
     pub desired_pos: Vec<f64>,
+    #[serde(deserialize_with = "f64s_or_nan")]
     pub desired_neg: Vec<f64>,
+}
+
+/// serde_json writes a non-finite number as null: it is read back as NaN, for the validation to
+/// name the field.
+fn f64_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// [`f64_or_nan`] for each number of a list.
+fn f64s_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    let v = Vec::<Option<f64>>::deserialize(d)?;
+    Ok(v.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect())
 }
 
 /// The checkpoint in `value` (the JSON the runtime's checkpoint file holds) and what to resume
@@ -944,8 +961,21 @@ mod tests {
             cp.resume(&ctx(3)).unwrap_err().to_string(),
             "checkpoint controller-3: duty_pos[1] is NaN: outside [0, 1]"
         );
+        // serde_json writes NaN as null.
         let mut v = saved(&cmd);
         v["desired_pos"][2] = serde_json::Value::Null;
+        assert_eq!(
+            refused(v),
+            "checkpoint controller-3: desired_pos[2] is NaN: not a learned amplitude (finite, > 0)"
+        );
+        let mut v = saved(&cmd);
+        v["phi"] = serde_json::Value::Null;
+        assert_eq!(
+            refused(v),
+            "checkpoint controller-3: phi[0] is NaN: not finite"
+        );
+        let mut v = saved(&cmd);
+        v["duty_pos"] = 0.5.into();
         assert!(refused(v).starts_with("checkpoint controller-3: not a checkpoint of this format"));
         // The right count: 3 duties for a controller of 4 modules.
         let mut v = saved(&cmd);

@@ -74,13 +74,23 @@ pub struct SimCheckpoint {
     pub snake: u16,
     pub scenario: ScenarioId,
     /// Centroid pose, m, m, rad.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub x: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub y: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub theta: f64,
     /// Sim time run since the pipeline started, over every restart, s.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub time_s: f64,
     /// Stamp of the last message sent, ns (a successor's clock carries on after it).
     pub stamp_ns: u64,
+}
+
+/// serde_json writes a non-finite number as null: it is read back as NaN, for the validation to
+/// name the field.
+fn f64_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// What the starting simulator knows of its run, to check a checkpoint against.
@@ -385,20 +395,27 @@ mod tests {
         ] {
             let mut c = good(&r);
             set(&mut c);
-            // JSON has no NaN: serde writes null, which is not a number.
-            assert!(decode(json(&c), &r).is_err(), "{field}");
+            // JSON has no NaN or infinity: serde writes null, read back as NaN.
+            let e = decode(json(&c), &r).unwrap_err();
+            assert!(
+                matches!(e.why, Refusal::NotFinite { field: f, value } if f == field && value.is_nan()),
+                "{e}"
+            );
             let e = c.validate(&r).unwrap_err();
             assert!(
                 matches!(e.why, Refusal::NotFinite { field: f, .. } if f == field),
                 "{e}"
             );
         }
-        let mut c = good(&r);
-        c.theta = f64::NAN;
+        let mut v = json(&good(&r));
+        v["theta"] = serde_json::Value::Null;
         assert_eq!(
-            c.validate(&r).unwrap_err().to_string(),
+            decode(v, &r).unwrap_err().to_string(),
             "checkpoint link-sim-0: pose theta = NaN is not finite"
         );
+        let mut v = json(&good(&r));
+        v["x"] = "0".into();
+        assert!(matches!(decode(v, &r).unwrap_err().why, Refusal::Format(_)));
     }
 
     #[test]

@@ -359,7 +359,17 @@ pub struct Checkpoint {
     pub request_id: u64,
     pub waypoint: usize,
     /// The waypoints' poses `[x, y, θ]`, m and rad.
+    #[serde(deserialize_with = "poses_or_nan")]
     pub poses: Vec<[f64; 3]>,
+}
+
+/// serde_json writes a non-finite number as null: it is read back as NaN, for the validation to
+/// name the pose.
+fn poses_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<[f64; 3]>, D::Error> {
+    let v = Vec::<[Option<f64>; 3]>::deserialize(d)?;
+    Ok(v.into_iter()
+        .map(|p| p.map(|x| x.unwrap_or(f64::NAN)))
+        .collect())
 }
 
 /// Why a checkpoint was refused: `checkpoint tracker-0: waypoint 99 is past the path's last
@@ -670,11 +680,9 @@ mod tests {
         tr.checkpoint(&ctx()).unwrap()
     }
 
-    /// The message of refusing checkpoint JSON `v` in [`ctx`], after which the tracker has no
-    /// path.
+    /// The message of refusing checkpoint JSON `v` in [`ctx`].
     fn refused(v: serde_json::Value) -> String {
-        let e = decode_checkpoint(v, &ctx()).unwrap_err();
-        e.to_string()
+        decode_checkpoint(v, &ctx()).unwrap_err().to_string()
     }
 
     fn json(c: &Checkpoint) -> serde_json::Value {
@@ -688,6 +696,11 @@ mod tests {
         let mut tr = Tracker::new(TrackerConfig::default()).unwrap();
         assert_eq!(
             tr.resume(&cp, &ctx()).unwrap_err().to_string(),
+            "checkpoint tracker-0: poses[2] = [0.24, NaN, 0.0] is not finite"
+        );
+        // serde_json writes NaN as null.
+        assert_eq!(
+            refused(json(&cp)),
             "checkpoint tracker-0: poses[2] = [0.24, NaN, 0.0] is not finite"
         );
         let one = Checkpoint {
