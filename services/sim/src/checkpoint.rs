@@ -20,10 +20,10 @@ use std::hash::Hasher;
 pub const VERSION: u32 = 1;
 /// The role name in the checkpoint (and its file name, `link-sim-<snake>`).
 pub const ROLE: &str = "link-sim";
-/// No gait moves the centroid this fast (the sim's fastest make about 0.15 m/s): where a snake
-/// without an arena can have got to in the sim time run.
+/// No gait moves the centroid this fast (the calibrated gaits of the scenarios make 0.12 m/s):
+/// where a snake without an arena can have got to in the sim time run.
 pub const MAX_SPEED_M_S: f64 = 1.0;
-/// Where a snake can be at time 0: the centroid moves while the body settles, m.
+/// Slack on that reach, m: the centroid shifts while the body settles into its first bend.
 const REACH_SLACK_M: f64 = 1.0;
 /// A sim stamp may run ahead of the clock by the sim time run (faster than real time), plus
 /// 1 ms per restart; this covers the restarts and clock adjustments, s.
