@@ -296,13 +296,8 @@ fn unit_path(p: &Path) -> Result<String> {
 }
 
 fn check_prefix(prefix: &str) -> Result<()> {
-    if prefix.is_empty()
-        || !prefix
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b"_-.".contains(&b))
-    {
-        bail!("--prefix {prefix:?}: use letters, digits, `_`, `-` and `.` only");
-    }
+    // The same rules as every other place a prefix reaches the file system.
+    srs_runtime::validate_prefix(prefix)?;
     Ok(())
 }
 

@@ -16,6 +16,7 @@ use srs_runtime::msgs::{
 };
 use srs_runtime::{
     CommonArgs, Ctx, Flow, Shell, WaitMode, cleanup_dead_nodes, cleanup_prefix, remove_checkpoints,
+    validate_prefix,
 };
 use std::io::{BufRead, BufReader, Read};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
@@ -174,6 +175,7 @@ pub struct Launcher {
 
 impl Launcher {
     pub fn new(pipeline: Pipeline, options: LauncherOptions) -> Result<Self> {
+        validate_prefix(&options.common.prefix)?;
         let order = pipeline.start_order()?;
         let roles = pipeline
             .roles

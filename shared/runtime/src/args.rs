@@ -8,8 +8,9 @@ pub struct CommonArgs {
     /// Which snake this process serves.
     #[arg(long, default_value_t = 0, env = "SRS_SNAKE")]
     pub snake: u16,
-    /// iceoryx2 `global.prefix`: processes see each other only within one prefix.
-    #[arg(long, default_value = "srs_", env = "SRS_PREFIX")]
+    /// iceoryx2 `global.prefix`: processes see each other only within one prefix. It also names
+    /// the run directory, so it is checked first (letters, digits, `_`, `-`, `.`; ≤ 64 bytes).
+    #[arg(long, default_value = "srs_", env = "SRS_PREFIX", value_parser = crate::prefix::parse_prefix)]
     pub prefix: String,
     /// Role configuration file (TOML).
     #[arg(long)]

@@ -21,6 +21,7 @@ mod checkpoint;
 mod cleanup;
 mod clock;
 mod ports;
+mod prefix;
 mod shell;
 mod waitset;
 
@@ -29,6 +30,7 @@ pub use checkpoint::{Checkpoint, remove_checkpoints};
 pub use cleanup::{cleanup_dead_nodes, cleanup_prefix};
 pub use clock::now_ns;
 pub use ports::{Pub, Received, Sub, SubStats, iox_config, open_pubsub};
+pub use prefix::{MAX_PREFIX_LEN, PrefixError, parse_prefix, validate_prefix};
 pub use shell::{Ctx, Flow, Shell, init_tracing};
 pub use waitset::Attached;
 

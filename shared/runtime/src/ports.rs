@@ -18,13 +18,11 @@ use std::rc::Rc;
 /// An iceoryx2 config whose `global.prefix` isolates this pipeline (or test) from every other.
 pub fn iox_config(prefix: &str) -> Result<Config> {
     // Before the first `global_config()`, which warns that no config file exists (expected here).
+    crate::prefix::validate_prefix(prefix)?;
     iceoryx2::prelude::set_log_level_from_env_or(LogLevel::Error);
     let mut cfg = Config::global_config().clone();
-    cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| {
-        anyhow!(
-            "--prefix {prefix:?} is not a valid iceoryx2 prefix (a file name: letters, digits, `_`, `-`, `.`): {e:?}"
-        )
-    })?;
+    cfg.global.prefix = FileName::new(prefix.as_bytes())
+        .map_err(|e| anyhow!("prefix {prefix:?} is not allowed: iceoryx2 refuses it ({e:?})"))?;
     Ok(cfg)
 }
 
