@@ -15,7 +15,7 @@ use srs_runtime::msgs::{
     CONTROL_SERVICE, ControlOp, ControlRequest, ControlResponse, Heartbeat, RoleState,
 };
 use srs_runtime::{
-    CommonArgs, Ctx, Flow, Shell, WaitMode, cleanup_dead_nodes, cleanup_prefix, remove_checkpoints,
+    CommonArgs, Ctx, Flow, PrefixLock, Shell, WaitMode, cleanup_dead_nodes, cleanup_prefix,
     validate_prefix,
 };
 use std::io::{BufRead, BufReader, Read};
@@ -220,8 +220,21 @@ impl Launcher {
         // The supervisor listens with events whatever the roles use, so it never spins.
         let mut own = self.options.common.clone();
         own.wait = WaitMode::Event;
-        // Checkpoints of an earlier run in this prefix are not this run's.
-        remove_checkpoints(&own.prefix);
+        // One supervisor per prefix, before anything of the prefix is touched. With the lock
+        // held nobody else runs it, so whatever an earlier run left is stale.
+        let lock = PrefixLock::acquire(&own.prefix, &srs_runtime::this_command())?;
+        let stale = lock.remove_stale();
+        if let Some(dead) = lock.inherited() {
+            // Its iceoryx2 leftovers too: dead nodes, and the management segment once no node
+            // is left. Only here: at a clean start a caller's own node (srs navigate's
+            // watcher) may be in the making, and the segment must not go from under it.
+            cleanup_prefix(&own.prefix);
+            tracing::warn!(previous = dead, dir = %lock.dir().path().display(), files = ?stale,
+                "removed what an earlier run of this prefix left (it died without cleaning up)");
+        } else if !stale.is_empty() {
+            tracing::info!(dir = %lock.dir().path().display(), files = ?stale,
+                "removed what an earlier run of this prefix left");
+        }
         let mut shell = Shell::new("supervisor", "launcher", &own)?;
         shell.set_tick(Duration::from_millis(20));
         let mut heartbeats = shell.subscriber::<Heartbeat>()?;
@@ -286,7 +299,7 @@ impl Launcher {
         let restarts = self.roles.iter().map(|r| r.restarts).sum();
         self.stop_all();
         cleanup_prefix(&self.options.common.prefix);
-        remove_checkpoints(&self.options.common.prefix);
+        lock.release();
         result.map(|()| RunOutcome {
             restarts,
             safe_state: self.first_safe.take(),

@@ -22,15 +22,19 @@ mod cleanup;
 mod clock;
 mod ports;
 mod prefix;
+mod rundir;
 mod shell;
 mod waitset;
 
 pub use args::{ClockMode, CommonArgs, LogFormat, WaitMode};
-pub use checkpoint::{Checkpoint, remove_checkpoints};
+pub use checkpoint::{CHECKPOINT_FORMAT, Checkpoint};
 pub use cleanup::{cleanup_dead_nodes, cleanup_prefix};
 pub use clock::now_ns;
 pub use ports::{Pub, Received, Sub, SubStats, iox_config, open_pubsub};
 pub use prefix::{MAX_PREFIX_LEN, PrefixError, parse_prefix, validate_prefix};
+pub use rundir::{
+    LOCK_FILE, MAX_FILE_SIZE, PrefixLock, RunDir, RunDirError, run_base, run_dir_path, this_command,
+};
 pub use shell::{Ctx, Flow, Shell, init_tracing};
 pub use waitset::Attached;
 
