@@ -2,6 +2,36 @@
 
 use crate::ports::iox_config;
 use iceoryx2::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// Every file of a prefix in /dev/shm and under /tmp/iceoryx2 (what [`cleanup_prefix`] should
+/// have removed once the prefix's processes are gone).
+pub fn prefix_files(prefix: &str) -> Vec<PathBuf> {
+    let mut found = Vec::new();
+    if let Ok(rd) = std::fs::read_dir("/dev/shm") {
+        for e in rd.flatten() {
+            if e.file_name().to_string_lossy().starts_with(prefix) {
+                found.push(e.path());
+            }
+        }
+    }
+    fn walk(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
+        if let Ok(rd) = std::fs::read_dir(dir) {
+            for e in rd.flatten() {
+                let p = e.path();
+                if e.file_name().to_string_lossy().contains(prefix) {
+                    found.push(p.clone());
+                }
+                // Not through a symlink: only iceoryx2's own tree.
+                if e.file_type().is_ok_and(|t| t.is_dir()) {
+                    walk(&p, prefix, found);
+                }
+            }
+        }
+    }
+    walk(Path::new("/tmp/iceoryx2"), prefix, &mut found);
+    found
+}
 
 /// Removes the resources of every dead node in the prefix; returns how many were cleaned.
 pub fn cleanup_dead_nodes(prefix: &str) -> usize {

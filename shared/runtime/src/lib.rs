@@ -28,7 +28,7 @@ mod waitset;
 
 pub use args::{ClockMode, CommonArgs, LogFormat, WaitMode};
 pub use checkpoint::{CHECKPOINT_FORMAT, Checkpoint};
-pub use cleanup::{cleanup_dead_nodes, cleanup_prefix};
+pub use cleanup::{cleanup_dead_nodes, cleanup_prefix, prefix_files};
 pub use clock::now_ns;
 pub use ports::{Pub, Received, Sub, SubStats, iox_config, open_pubsub};
 pub use prefix::{MAX_PREFIX_LEN, PrefixError, parse_prefix, validate_prefix};

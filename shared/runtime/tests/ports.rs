@@ -1,20 +1,26 @@
 //! The zero-copy ports and the event loop's wake-ups, each test in its own prefix.
 
 use srs_runtime::msgs::Telemetry;
-use srs_runtime::{CommonArgs, Flow, Shell, WaitMode, cleanup_prefix};
+mod common;
+
+use common::PrefixGuard;
+use srs_runtime::{CommonArgs, Flow, Shell, WaitMode};
 use std::time::{Duration, Instant};
 
-fn args(tag: &str, wait: WaitMode) -> CommonArgs {
-    CommonArgs {
-        prefix: format!("rt_ports_{tag}_{}_", std::process::id()),
+/// The test's arguments, and the guard that cleans its prefix up after the shell is gone.
+fn args(tag: &str, wait: WaitMode) -> (PrefixGuard, CommonArgs) {
+    let guard = PrefixGuard::new(&format!("ports_{tag}"));
+    let args = CommonArgs {
+        prefix: guard.0.clone(),
         wait,
         ..CommonArgs::default()
-    }
+    };
+    (guard, args)
 }
 
 #[test]
 fn a_message_written_in_place_is_read_in_place() {
-    let a = args("inplace", WaitMode::Poll);
+    let (_guard, a) = args("inplace", WaitMode::Poll);
     let mut shell = Shell::new("test", "inplace", &a).unwrap();
     let mut sub = shell.subscriber::<Telemetry>().unwrap();
     let mut publ = shell.publisher::<Telemetry>().unwrap();
@@ -38,14 +44,13 @@ fn a_message_written_in_place_is_read_in_place() {
     let s = sub.stats();
     assert_eq!((s.received, s.lost, s.publishers), (2, 0, 1));
     drop((sub, publ, shell));
-    cleanup_prefix(&a.prefix);
 }
 
 /// Asked-for wake-ups come no earlier than asked (the timer cannot fire early), and once they
 /// stop, neither the timer nor a consumed notification keeps the level-triggered WaitSet awake.
 #[test]
 fn the_event_loop_wakes_when_asked_and_otherwise_sleeps() {
-    let a = args("wake", WaitMode::Event);
+    let (_guard, a) = args("wake", WaitMode::Event);
     let mut shell = Shell::new("test", "wake", &a).unwrap();
     let _sub = shell.subscriber::<Telemetry>().unwrap();
     let mut publ = shell.publisher::<Telemetry>().unwrap();
@@ -87,14 +92,13 @@ fn the_event_loop_wakes_when_asked_and_otherwise_sleeps() {
         elapsed >= Duration::from_millis(150),
         "idle passes came at once: {elapsed:?}"
     );
-    cleanup_prefix(&a.prefix);
 }
 
 /// In event mode a pass tells which subscribers woke it; in poll mode every one may have news.
 #[test]
 fn a_pass_knows_which_subscribers_woke_it() {
     for wait in [WaitMode::Event, WaitMode::Poll] {
-        let a = args(&format!("news_{}", wait.as_str()), wait);
+        let (_guard, a) = args(&format!("news_{}", wait.as_str()), wait);
         let mut shell = Shell::new("test", "news", &a).unwrap();
         let mut quiet = shell.subscriber_for::<Telemetry>(0).unwrap();
         let mut busy = shell.subscriber_for::<Telemetry>(1).unwrap();
@@ -122,7 +126,6 @@ fn a_pass_knows_which_subscribers_woke_it() {
             (true, true)
         };
         assert_eq!(news, want, "{wait:?}");
-        cleanup_prefix(&a.prefix);
     }
 }
 
@@ -157,13 +160,12 @@ fn running_out_of_files_is_named() {
         }
         panic!("1000 subscribers within 128 files");
     }
-    let prefix = format!("rt_ports_fd_{}_", std::process::id());
+    let guard = PrefixGuard::new("ports_fd");
     let out = std::process::Command::new(std::env::current_exe().unwrap())
         .args(["running_out_of_files_is_named", "--exact", "--nocapture"])
-        .env(CHILD, &prefix)
+        .env(CHILD, &guard.0)
         .output()
         .unwrap();
-    cleanup_prefix(&prefix);
     let stdout = String::from_utf8_lossy(&out.stdout);
     let line = stdout
         .lines()

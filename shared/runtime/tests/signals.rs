@@ -3,13 +3,17 @@
 //! sleep. Each wait mode, in its own prefix.
 
 use srs_runtime::msgs::Telemetry;
-use srs_runtime::{CommonArgs, Flow, Shell, WaitMode, cleanup_prefix};
+mod common;
+
+use common::PrefixGuard;
+use srs_runtime::{CommonArgs, Flow, Shell, WaitMode};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 fn signal_reaches_the_role(wait: WaitMode, tag: &str, subscribe: bool) {
+    let guard = PrefixGuard::new(&format!("signals_{tag}"));
     let args = CommonArgs {
-        prefix: format!("rt_signals_{tag}_{}_", std::process::id()),
+        prefix: guard.0.clone(),
         wait,
         ..CommonArgs::default()
     };
@@ -40,7 +44,6 @@ fn signal_reaches_the_role(wait: WaitMode, tag: &str, subscribe: bool) {
         })
         .unwrap();
     sender.join().unwrap();
-    cleanup_prefix(&args.prefix);
     assert!(
         passes_after >= 3,
         "{tag}: the flag was seen on {passes_after} passes after the signal"
