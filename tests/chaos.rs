@@ -60,11 +60,8 @@ fn fig10a_survives_every_role_being_killed() {
         .nth(1)
         .and_then(|r| r.split([',', ' ']).next())
         .expect("prefix in the banner");
-    let left = leftover_files(prefix);
-    assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
-    assert!(
-        !std::env::temp_dir().join("srs-state").join(prefix).exists(),
-        "checkpoints left behind"
-    );
+    // Checkpoints included: the run directory is removed.
+    let left = leftovers(prefix);
+    assert!(left.is_empty(), "files left behind: {left:?}");
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -49,28 +49,11 @@ fn command_seqs(prefix: &str, n: &str) -> Vec<u64> {
 
 #[test]
 fn pipeline_runs_restarts_and_cleans_up() {
-    let prefix = unique_prefix("launcher");
+    let guard = PrefixGuard::new("launcher");
+    let prefix = guard.prefix.clone();
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
-    let pipeline = dir.join("pipeline.toml");
-    std::fs::write(
-        &pipeline,
-        r#"
-name = "e2e"
-[[role]]
-name = "link"
-implementation = "loadgen"
-binary = "srs-loadgen"
-args = ["source", "--rate", "60"]
-[[role]]
-name = "controller"
-implementation = "echo"
-binary = "srs-loadgen"
-args = ["echo"]
-depends_on = ["link"]
-"#,
-    )
-    .unwrap();
+    let pipeline = write_loadgen_pipeline(&dir, "e2e");
     let log = std::fs::File::create(dir.join("launcher.log")).unwrap();
     let mut launcher = Proc::spawn(
         "srs up",
@@ -139,7 +122,7 @@ depends_on = ["link"]
             "role process {pid} survived the launcher"
         );
     }
-    let left = leftover_files(&prefix);
-    assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
+    let left = leftovers(&prefix);
+    assert!(left.is_empty(), "files left behind: {left:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }

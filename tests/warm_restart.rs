@@ -92,24 +92,15 @@ fn stop(mut launcher: Proc, prefix: &str) {
         .interrupt_and_wait(Duration::from_secs(15))
         .expect("launcher did not stop");
     assert!(status.success(), "launcher exit: {status}");
-    let left = leftover_files(prefix);
+    // The run's checkpoints go with it: its run directory is removed.
+    let left = leftovers(prefix);
     assert!(left.is_empty(), "files left behind: {left:?}");
-    // The run's checkpoints go with it (srs_runtime::Checkpoint's directory).
-    let state = Checkpoint::new(prefix, "link-sim", 0)
-        .path()
-        .parent()
-        .expect("a checkpoint file is in a directory")
-        .to_owned();
-    assert!(
-        !state.exists(),
-        "checkpoints left behind in {}",
-        state.display()
-    );
 }
 
 #[test]
 fn ilc_resumes_its_learned_duties_after_sigkill() {
-    let prefix = unique_prefix("warm_ilc");
+    let guard = PrefixGuard::new("warm_ilc");
+    let prefix = guard.prefix.clone();
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
     let pipeline = write_ilc_pipeline(&dir, "warm-ilc");
@@ -265,7 +256,8 @@ fn write_pipeline(dir: &std::path::Path, name: &str, roles: &str) -> std::path::
 
 #[test]
 fn tracker_and_planner_resume_the_navigation() {
-    let prefix = unique_prefix("warm_nav");
+    let guard = PrefixGuard::new("warm_nav");
+    let prefix = guard.prefix.clone();
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
     let pipeline = write_pipeline(
@@ -508,7 +500,8 @@ fn assert_refused(
 
 #[test]
 fn a_sim_checkpoint_outside_the_arena_is_refused() {
-    let prefix = unique_prefix("warm_forged_sim");
+    let guard = PrefixGuard::new("warm_forged_sim");
+    let prefix = guard.prefix.clone();
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
     let pipeline = write_pipeline(&dir, "forged-sim", FIG10A_SIM);
@@ -594,7 +587,8 @@ fn a_sim_checkpoint_outside_the_arena_is_refused() {
 
 #[test]
 fn forged_ilc_duties_are_refused() {
-    let prefix = unique_prefix("warm_forged_ilc");
+    let guard = PrefixGuard::new("warm_forged_ilc");
+    let prefix = guard.prefix.clone();
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
     let pipeline = write_ilc_pipeline(&dir, "forged-ilc");

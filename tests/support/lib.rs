@@ -173,12 +173,11 @@ pub fn deploy_dir() -> PathBuf {
 /// Writes `dir/<name>.toml`: the ILC straight-gait pipeline (sim at 4× real time, sensing,
 /// ILC) that several tests start, and returns its path.
 pub fn write_ilc_pipeline(dir: &Path, name: &str) -> PathBuf {
-    let pipeline = dir.join(format!("{name}.toml"));
-    std::fs::write(
-        &pipeline,
-        format!(
+    write_pipeline(
+        dir,
+        name,
+        &format!(
             r#"
-name = "{name}"
 [[role]]
 name = "link"
 implementation = "sim"
@@ -199,7 +198,12 @@ depends_on = ["sensing"]
             d = deploy_dir().display()
         ),
     )
-    .expect("writing the pipeline");
+}
+
+/// Writes `dir/<name>.toml`: a pipeline called `name` with these roles.
+fn write_pipeline(dir: &Path, name: &str, roles: &str) -> PathBuf {
+    let pipeline = dir.join(format!("{name}.toml"));
+    std::fs::write(&pipeline, format!("name = \"{name}\"\n{roles}")).expect("writing the pipeline");
     pipeline
 }
 
@@ -250,29 +254,97 @@ pub fn json_lines(out: &Output) -> Vec<serde_json::Value> {
 
 /// Every file of an iceoryx2 prefix in /dev/shm and under /tmp/iceoryx2.
 pub fn leftover_files(prefix: &str) -> Vec<PathBuf> {
-    let mut found = Vec::new();
-    if let Ok(rd) = std::fs::read_dir("/dev/shm") {
-        for e in rd.flatten() {
-            if e.file_name().to_string_lossy().starts_with(prefix) {
-                found.push(e.path());
-            }
+    srs_runtime::prefix_files(prefix)
+}
+
+/// The run directory of a prefix (checkpoints, the supervisor's lock) under this test's
+/// environment, as the runtime computes it.
+pub fn run_dir(prefix: &str) -> PathBuf {
+    srs_runtime::run_dir_path(prefix).expect("a valid test prefix")
+}
+
+/// What a prefix left: its iceoryx2 files, and its run directory if that still exists.
+pub fn leftovers(prefix: &str) -> Vec<PathBuf> {
+    let mut left = leftover_files(prefix);
+    let dir = run_dir(prefix);
+    if std::fs::symlink_metadata(&dir).is_ok() {
+        left.push(dir);
+    }
+    left
+}
+
+/// A test's own prefix that must leave nothing: when the guard drops (declare it before the
+/// test's [`Proc`]s, so it drops after them) no iceoryx2 file of the prefix and no run directory
+/// may remain. After a panic it only removes what is left, so the next run starts clean.
+pub struct PrefixGuard {
+    pub prefix: String,
+}
+
+impl PrefixGuard {
+    pub fn new(tag: &str) -> Self {
+        Self {
+            prefix: unique_prefix(tag),
         }
     }
-    fn walk(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
-        if let Ok(rd) = std::fs::read_dir(dir) {
-            for e in rd.flatten() {
-                let p = e.path();
-                if e.file_name().to_string_lossy().contains(prefix) {
-                    found.push(p.clone());
-                }
-                if p.is_dir() {
-                    walk(&p, prefix, found);
-                }
-            }
+}
+
+impl Drop for PrefixGuard {
+    fn drop(&mut self) {
+        let left = leftovers(&self.prefix);
+        srs_runtime::cleanup_prefix(&self.prefix);
+        if let Ok(Some(dir)) = srs_runtime::RunDir::open(&self.prefix) {
+            dir.remove_files();
+            let _ = dir.remove(srs_runtime::LOCK_FILE);
+            let _ = dir.remove_if_empty();
+        }
+        if !std::thread::panicking() {
+            assert!(left.is_empty(), "prefix {} left {left:?}", self.prefix);
         }
     }
-    walk(Path::new("/tmp/iceoryx2"), prefix, &mut found);
-    found
+}
+
+/// `srs ps --json`; `None` while the supervisor is not up (yet).
+pub fn try_ps(prefix: &str) -> Option<serde_json::Value> {
+    let out = run(&mut srs(prefix, &["ps", "--json"]), Duration::from_secs(30));
+    out.status
+        .success()
+        .then(|| serde_json::from_slice(&out.stdout).expect("ps --json is JSON"))
+}
+
+/// The pids of a pipeline's roles once every role is ready (`None` until then).
+pub fn ready_pids(prefix: &str) -> Option<Vec<u32>> {
+    let ps = try_ps(prefix)?;
+    ps["roles"]
+        .as_array()?
+        .iter()
+        .map(|r| {
+            (r["state"] == "ready")
+                .then(|| r["pid"].as_u64().map(|p| p as u32))
+                .flatten()
+        })
+        .collect()
+}
+
+/// Writes `dir/<name>.toml`: a light two-role pipeline (srs-loadgen as the link at 60 Hz and as
+/// an echoing controller), and returns its path.
+pub fn write_loadgen_pipeline(dir: &Path, name: &str) -> PathBuf {
+    write_pipeline(
+        dir,
+        name,
+        r#"
+[[role]]
+name = "link"
+implementation = "loadgen"
+binary = "srs-loadgen"
+args = ["source", "--rate", "60"]
+[[role]]
+name = "controller"
+implementation = "echo"
+binary = "srs-loadgen"
+args = ["echo"]
+depends_on = ["link"]
+"#,
+    )
 }
 
 /// Polls `f` until it returns `Some` or the timeout passes.
