@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 #[derive(Debug, Clone, Args)]
 pub struct LiveArgs {
     /// iceoryx2 prefix of the pipeline to inspect.
-    #[arg(long, default_value = "srs_", env = "SRS_PREFIX")]
+    #[arg(long, default_value = "srs_", env = "SRS_PREFIX", value_parser = srs_runtime::parse_prefix)]
     pub prefix: String,
     /// Snake for topic names given without one.
     #[arg(long, default_value_t = 0, env = "SRS_SNAKE")]

@@ -131,7 +131,7 @@ pub struct LoadArgs {
     #[arg(long)]
     pub station_pipeline: Option<PathBuf>,
     /// iceoryx2 prefix under which every run gets its own (default lt_<pid>_).
-    #[arg(long)]
+    #[arg(long, value_parser = srs_runtime::parse_prefix)]
     pub prefix: Option<String>,
 }
 
