@@ -587,14 +587,17 @@ mod tests {
         format!("rundir_{tag}_{}_", std::process::id())
     }
 
-    /// Removes a test's run directory whatever happened.
-    struct Gone(String);
+    /// Removes a directory tree (a test's run directory) whatever happened.
+    struct Gone(PathBuf);
     impl Drop for Gone {
         fn drop(&mut self) {
-            if let Ok(p) = run_dir_path(&self.0) {
-                let _ = std::fs::remove_dir_all(p);
-            }
+            let _ = std::fs::remove_dir_all(&self.0);
         }
+    }
+
+    /// The guard of the run directory of `p`.
+    fn gone(p: &str) -> Gone {
+        Gone(run_dir_path(p).unwrap())
     }
 
     #[test]
@@ -608,7 +611,7 @@ mod tests {
     #[test]
     fn created_owner_only_whatever_the_umask() {
         let p = prefix("umask");
-        let _g = Gone(p.clone());
+        let _g = gone(&p);
         // SAFETY: umask only changes this process's file creation mask.
         let old = unsafe { libc::umask(0) };
         let d = RunDir::create(&p);
@@ -628,7 +631,7 @@ mod tests {
     #[test]
     fn unsafe_directories_and_files_are_refused() {
         let p = prefix("unsafe");
-        let _g = Gone(p.clone());
+        let _g = gone(&p);
         let d = RunDir::create(&p).unwrap();
         let path = d.path().to_owned();
         std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o777)).unwrap();
@@ -702,7 +705,7 @@ mod tests {
             return;
         }
         let p = prefix("owner");
-        let _g = Gone(p.clone());
+        let _g = gone(&p);
         let d = RunDir::create(&p).unwrap();
         std::os::unix::fs::chown(d.path(), Some(65534), None).unwrap();
         let e = RunDir::create(&p).unwrap_err().to_string();
@@ -715,10 +718,101 @@ mod tests {
         );
     }
 
+    /// A user without an `XDG_RUNTIME_DIR` of their own (nor root) gets `$TMPDIR/srs-<uid>`,
+    /// created 0700; one planted there first by another user is refused. In a child process
+    /// run as uid 65534.
+    #[test]
+    fn a_user_without_a_runtime_dir_uses_tmpdir_and_refuses_a_planted_one() {
+        const CHILD: &str = "SRS_RUNDIR_CHILD";
+        if let Ok(p) = std::env::var(CHILD) {
+            println!("BASE {}", run_base().display());
+            match RunDir::create(&p) {
+                Ok(d) => {
+                    d.write("x.json", b"1").unwrap();
+                    println!("CREATED {}", d.path().display());
+                }
+                Err(e) => println!("REFUSED {e}"),
+            }
+            return;
+        }
+        if euid() != 0 {
+            eprintln!("skipped: needs root to run a child as another user");
+            return;
+        }
+        let p = prefix("nobody");
+        // A sticky, world-writable TMPDIR, like /tmp.
+        let tmp = std::env::temp_dir().join(format!("{p}tmp"));
+        let _g = Gone(tmp.clone());
+        std::fs::create_dir_all(&tmp).unwrap();
+        std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(0o1777)).unwrap();
+        let child = |tag: &str, xdg: Option<&Path>| {
+            use std::os::unix::process::CommandExt;
+            let mut cmd = std::process::Command::new(std::env::current_exe().unwrap());
+            match xdg {
+                Some(x) => cmd.env("XDG_RUNTIME_DIR", x),
+                None => cmd.env_remove("XDG_RUNTIME_DIR"),
+            };
+            let out = cmd
+                .args([
+                    "rundir::tests::a_user_without_a_runtime_dir_uses_tmpdir_and_refuses_a_planted_one",
+                    "--exact",
+                    "--nocapture",
+                ])
+                .env(CHILD, &p)
+                .env("TMPDIR", &tmp)
+                .uid(65534)
+                .gid(65534)
+                .output()
+                .unwrap();
+            let text = String::from_utf8_lossy(&out.stdout).into_owned();
+            assert!(
+                out.status.success(),
+                "{tag}: {text}{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            text
+        };
+        let base = tmp.join("srs-65534");
+        // Not its own XDG_RUNTIME_DIR (root's, 0700, as after `sudo -E`): ignored.
+        let roots = std::env::temp_dir().join(format!("{p}xdg"));
+        let _r = Gone(roots.clone());
+        std::fs::create_dir_all(&roots).unwrap();
+        std::fs::set_permissions(&roots, std::fs::Permissions::from_mode(0o700)).unwrap();
+        let text = child("fresh", Some(&roots));
+        assert!(
+            text.contains(&format!("BASE {}\n", base.display())),
+            "{text}"
+        );
+        assert!(
+            text.contains(&format!("CREATED {}\n", base.join(&p).display())),
+            "{text}"
+        );
+        for d in [&base, &base.join(&p)] {
+            let m = std::fs::symlink_metadata(d).unwrap();
+            assert_eq!(
+                (m.uid(), m.mode() & 0o7777),
+                (65534, 0o700),
+                "{}",
+                d.display()
+            );
+        }
+        // Another user (root, here) made srs-65534 first.
+        std::fs::remove_dir_all(&base).unwrap();
+        std::fs::create_dir(&base).unwrap();
+        std::fs::set_permissions(&base, std::fs::Permissions::from_mode(0o755)).unwrap();
+        let text = child("planted", None);
+        let want = format!(
+            "REFUSED run directory {}: it is owned by uid 0, not by this user (uid 65534); refusing to use it",
+            base.display()
+        );
+        assert!(text.contains(&want), "{text}");
+        assert_eq!(std::fs::read_dir(&base).unwrap().count(), 0);
+    }
+
     #[test]
     fn one_holder_per_prefix() {
         let p = prefix("lock");
-        let _g = Gone(p.clone());
+        let _g = gone(&p);
         let lock = PrefixLock::acquire(&p, "srs up").unwrap();
         let e = PrefixLock::acquire(&p, "srs up").unwrap_err().to_string();
         let want = format!(
