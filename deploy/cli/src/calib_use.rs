@@ -16,8 +16,7 @@ pub fn load_scenario(path: &Path, calibration: Option<&Path>) -> Result<Scenario
     let Some(cal) = calibration else {
         return Ok(sc);
     };
-    let text = std::fs::read_to_string(cal)
-        .with_context(|| format!("reading calibration {}", cal.display()))?;
+    let text = srs_msgs::files::read_input(cal, "calibration")?;
     // The rows are `[[robot.calibration]]` tables: read them through the scenario schema.
     let holder = Scenario::from_toml_str(&format!(
         "name = \"calibration\"\n[robot]\nstep = 1.0\nprimitives = 1\n{text}"

@@ -204,11 +204,9 @@ pub struct Pipeline {
 
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
-    #[error("reading pipeline file {path}: {source}")]
-    Read {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    /// Unreadable, or over the size limit (refused before parsing).
+    #[error(transparent)]
+    Read(#[from] srs_runtime::msgs::files::ReadError),
     #[error("pipeline file {path}: {message}")]
     Parse { path: PathBuf, message: String },
     #[error("pipeline {pipeline:?}: {field}: {message}")]
@@ -221,10 +219,7 @@ pub enum PipelineError {
 
 impl Pipeline {
     pub fn load(path: &Path) -> Result<Self, PipelineError> {
-        let text = std::fs::read_to_string(path).map_err(|source| PipelineError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
+        let text = srs_runtime::msgs::files::read_input(path, "pipeline")?;
         let mut p = Self::parse(&text).map_err(|e| match e {
             PipelineError::Parse { message, .. } => PipelineError::Parse {
                 path: path.to_owned(),
@@ -399,6 +394,27 @@ binary = "srs-loadgen"
 args = ["source"]
 restart = "transient"
 "#;
+
+    #[test]
+    fn a_pipeline_over_1_mib_is_refused_before_parsing() {
+        let dir = std::env::temp_dir().join(format!("srs-pipeline-big-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("big.toml");
+        // Valid TOML (comments after a valid pipeline): only the size can refuse it.
+        let mut text = String::from(OK);
+        text.push_str(&"# padding\n".repeat((3 << 20) / 10));
+        std::fs::write(&p, &text).unwrap();
+        let e = Pipeline::load(&p).unwrap_err();
+        assert!(matches!(e, PipelineError::Read(_)), "{e}");
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "{} is 3.0 MiB; pipeline files are limited to 1 MiB",
+                p.display()
+            )
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn orders_by_dependency() {

@@ -65,8 +65,7 @@ fn run(common: CommonArgs) -> Result<()> {
             "srs-bridge needs --config FILE: this station's name, how it reaches the others and which topics go out and come in (e.g. deploy/config/bridge-station.toml)"
         )
     })?;
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("reading bridge config {}", path.display()))?;
+    let text = srs_runtime::msgs::files::read_input(&path, "bridge config")?;
     let host_station = hostname().as_deref().and_then(station_from_hostname);
     let plan = BridgeConfig::parse(&text)
         .and_then(|c| c.resolve(host_station.as_deref(), common.snake))

@@ -111,6 +111,9 @@ pub struct ControllerConfig {
 pub enum ControllerError {
     #[error("controller config {path}: {message}")]
     Config { path: String, message: String },
+    /// The config file is unreadable or over the size limit (refused before parsing).
+    #[error(transparent)]
+    Read(#[from] srs_msgs::files::ReadError),
     #[error("gait.{field}: {message}")]
     Gait {
         field: &'static str,
@@ -130,7 +133,7 @@ impl ControllerConfig {
             path: path.display().to_string(),
             message,
         };
-        let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
+        let text = srs_msgs::files::read_input(path, "controller config")?;
         let cfg: Self = toml::from_str(&text).map_err(|e| err(e.to_string()))?;
         cfg.validate()?;
         Ok(cfg)

@@ -47,8 +47,7 @@ const MAX_PER_PASS: usize = 4096;
 fn load_config(args: &Args) -> Result<MocapConfig> {
     let mut cfg = match &args.common.config {
         Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("reading mocap config {}", p.display()))?;
+            let text = srs_msgs::files::read_input(p, "mocap config")?;
             MocapConfig::from_toml(&text)
                 .with_context(|| format!("in mocap config {}", p.display()))?
         }

@@ -48,8 +48,7 @@ fn load_config(args: &CommonArgs) -> Result<(SensingConfig, Option<HallCalibrati
     let Some(path) = &args.config else {
         return Ok((cfg, None));
     };
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("reading sensing config {}", path.display()))?;
+    let text = srs_msgs::files::read_input(path, "sensing config")?;
     let file: ConfigFile = toml::from_str(&text)
         .with_context(|| format!("parsing sensing config {}", path.display()))?;
     for (name, v) in [

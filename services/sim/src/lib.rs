@@ -60,6 +60,9 @@ pub enum SimError {
     Gait(#[from] srs_control::GaitError),
     #[error("reading parameters: {0}")]
     Io(#[from] std::io::Error),
+    /// The parameters file is unreadable or over the size limit (refused before parsing).
+    #[error(transparent)]
+    Read(#[from] srs_msgs::files::ReadError),
     #[error("parsing parameters: {0}")]
     Toml(#[from] toml::de::Error),
 }

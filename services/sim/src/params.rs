@@ -240,7 +240,10 @@ impl SimParams {
 
     /// Reads a TOML file and validates.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, SimError> {
-        Self::from_toml_str(&std::fs::read_to_string(path)?)
+        Self::from_toml_str(&srs_msgs::files::read_input(
+            path.as_ref(),
+            "sim parameters",
+        )?)
     }
 
     /// Defaults without fabrication spread: the ideal, symmetric snake.

@@ -32,8 +32,7 @@ fn main() -> Result<()> {
     init_tracing(args.common.log_format);
     let (mut cfg, name, mut text) = match &args.common.config {
         Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("reading tracker config {}", p.display()))?;
+            let text = srs_msgs::files::read_input(p, "tracker config")?;
             let cfg = toml::from_str::<TrackerConfig>(&text)
                 .with_context(|| format!("parsing tracker config {}", p.display()))?;
             (cfg, p.display().to_string(), text)

@@ -10,6 +10,7 @@
 //! centroid in the world frame, θ counter-clockwise from +x.
 
 mod control;
+pub mod files;
 mod fixed;
 mod payloads;
 mod topic;

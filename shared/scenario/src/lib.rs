@@ -77,13 +77,9 @@ pub enum ScenarioError {
     /// A value is out of range; `field` is the dotted path of the offending field.
     #[error("{field}: {message}")]
     Invalid { field: String, message: String },
-    /// The file could not be read.
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        #[source]
-        source: std::io::Error,
-    },
+    /// The file could not be read, or is over the size limit (refused before parsing).
+    #[error(transparent)]
+    Read(#[from] srs_msgs::files::ReadError),
 }
 
 pub(crate) fn invalid(field: impl Into<String>, message: impl Into<String>) -> ScenarioError {
@@ -392,10 +388,7 @@ impl Scenario {
     /// Read, parse and validate a scenario file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
+        let text = srs_msgs::files::read_input(path, "scenario")?;
         Self::from_toml_str(&text)
     }
 

@@ -450,3 +450,33 @@ fn calibration_capacity_is_checked() {
     let e = Robot::from_params(&p).unwrap_err().to_string();
     assert!(e.starts_with("robot.calibration:"), "{e}");
 }
+
+#[test]
+fn a_2_mib_scenario_is_refused_before_parsing() {
+    let dir = std::env::temp_dir().join(format!("srs-scenario-big-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("big.toml");
+    // The attack of the issue: valid TOML, thousands of obstacles (parsed, this is ~100× the
+    // file in memory before the obstacle count is refused).
+    let mut text = String::from(BASE);
+    let table = "[[obstacle]]\ncenter = [1.0, 1.0]\ndiameter = 0.1\n";
+    while text.len() < 2 << 20 {
+        text.push_str(table);
+    }
+    text.truncate(2 << 20);
+    std::fs::write(&p, &text).unwrap();
+    let t0 = std::time::Instant::now();
+    let e = Scenario::load(&p).unwrap_err();
+    let took = t0.elapsed();
+    assert!(matches!(e, ScenarioError::Read(_)), "parsed first: {e}");
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "{} is 2 MiB; scenario files are limited to 1 MiB",
+            p.display()
+        )
+    );
+    // Not a timing assertion: printed for the record.
+    eprintln!("refused in {took:?}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
