@@ -19,7 +19,7 @@ pub struct CalArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Sim seconds measured per offset (after 12 s of settling).
-    #[arg(long, default_value_t = 20.0)]
+    #[arg(long, default_value_t = 20.0, value_parser = crate::outcome::positive, allow_negative_numbers = true)]
     pub measure: f64,
 }
 
@@ -104,9 +104,9 @@ pub fn run(a: &CalArgs) -> Result<()> {
         "L, R: bounding-box distances left and right of the centroid path (paper prints left as negative)."
     );
     if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        crate::outfile::create_dir(dir)?;
     }
-    std::fs::write(
+    crate::outfile::write(
         &a.out,
         to_toml(
             &rows,

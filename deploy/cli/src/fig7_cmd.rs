@@ -40,8 +40,7 @@ pub fn run(a: &CmdArgs) -> Result<()> {
     let (base, mut fields, diameter) = study::from_scenario(&scenario)
         .with_context(|| format!("scenario {} is not a study", a.scenario.display()))?;
     if let Some(path) = &a.fields {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading fields file {}", path.display()))?;
+        let text = srs_msgs::files::read_input(path, "fields")?;
         fields =
             fields_from_json(&text).with_context(|| format!("fields file {}", path.display()))?;
         if fields.is_empty() {
@@ -102,20 +101,19 @@ pub fn run(a: &CmdArgs) -> Result<()> {
         println!("\n{}", side_by_side(&reports));
     }
 
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    crate::outfile::create_dir(&a.out)?;
     let mut written = Vec::new();
     for r in &reports {
         let p = a.out.join(format!("fig7-{}-trials.csv", r.planner));
-        std::fs::write(&p, r.csv()).with_context(|| format!("writing {}", p.display()))?;
+        crate::outfile::write(&p, r.csv())?;
         written.push(p);
     }
     let p = a.out.join("fig7-summary.csv");
-    std::fs::write(&p, summary_csv(&reports))
-        .with_context(|| format!("writing {}", p.display()))?;
+    crate::outfile::write(&p, summary_csv(&reports))?;
     written.push(p);
     let p = a.out.join("fig7.svg");
     let svg = srs_planner::svg::study_svg(&reports)?;
-    std::fs::write(&p, svg).with_context(|| format!("writing {}", p.display()))?;
+    crate::outfile::write(&p, svg)?;
     written.push(p);
     for p in written {
         println!("wrote {}", p.display());

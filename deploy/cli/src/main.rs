@@ -8,6 +8,8 @@ mod fig7_cmd;
 mod live;
 mod loadtest;
 mod navigate_cmd;
+mod outcome;
+mod outfile;
 mod pid_study_cmd;
 mod plan_cmd;
 mod plot;
@@ -17,6 +19,7 @@ mod systemd_cmd;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
+use outcome::{LOADTEST_EXIT, NAVIGATE_EXIT, OTHER_EXIT, STUDY_EXIT, positive};
 use srs_runtime::msgs::ControlOp;
 use srs_runtime::{CommonArgs, init_tracing};
 use srs_supervisor::{Launcher, LauncherOptions, Pipeline};
@@ -28,7 +31,8 @@ use std::time::Duration;
     name = "srs",
     version,
     about = "SRS soft-snake base station",
-    propagate_version = true
+    propagate_version = true,
+    after_help = OTHER_EXIT
 )]
 struct Cli {
     #[command(subcommand)]
@@ -44,7 +48,7 @@ enum Cmd {
         #[command(flatten)]
         common: CommonArgs,
         /// Seconds a role has to exit after SIGTERM before it is killed.
-        #[arg(long, default_value_t = 3.0)]
+        #[arg(long, default_value_t = 3.0, value_parser = positive, allow_negative_numbers = true)]
         stop_timeout: f64,
     },
     /// List the services of a prefix with their types, publishers and subscribers.
@@ -63,7 +67,7 @@ enum Cmd {
         #[arg(long, short = 'n')]
         count: Option<u64>,
         /// Give up after this many seconds (default: run until Ctrl-C).
-        #[arg(long)]
+        #[arg(long, value_parser = positive, allow_negative_numbers = true)]
         timeout: Option<f64>,
         #[command(flatten)]
         live: live::LiveArgs,
@@ -72,7 +76,7 @@ enum Cmd {
     Hz {
         topic: String,
         /// Stop after this many seconds and print a summary (default: until Ctrl-C).
-        #[arg(long)]
+        #[arg(long, value_parser = positive, allow_negative_numbers = true)]
         duration: Option<f64>,
         /// Print the summary as JSON.
         #[arg(long)]
@@ -83,17 +87,19 @@ enum Cmd {
     /// Run the simulator open loop and write the centroid path and bending angles (CSV, SVG).
     Sim(sim_cmd::SimArgs),
     /// Navigate a scenario in the simulator as real processes: plan, track, measure, draw.
+    #[command(after_help = NAVIGATE_EXIT)]
     Navigate(navigate_cmd::NavArgs),
     /// `srs navigate` while every role is SIGKILLed in turn and one SIGSTOPped: restart times.
     Chaos(chaos_cmd::ChaosArgs),
     /// Load test: N snakes through the pipeline at a rate vs raw iceoryx2; latency, loss, CPU.
+    #[command(after_help = LOADTEST_EXIT)]
     Loadtest(loadtest::LoadArgs),
     /// Measure the steering calibration (paper Table 3) on the simulator and write it for the planner.
     Calibrate(calibrate_cmd::CalArgs),
     /// Plan a path for a scenario and draw it (arena, obstacles, path, every bounding box).
     Plan(plan_cmd::CmdArgs),
     /// Reproduce a figure of the paper on the simulator (prints a table, writes CSV + SVG).
-    #[command(subcommand)]
+    #[command(subcommand, after_help = STUDY_EXIT)]
     Study(study_cmd::Study),
     /// List the iceoryx2 nodes of a prefix, alive or dead.
     Nodes {
@@ -154,8 +160,12 @@ pub(crate) fn repo_file(rel: &str) -> PathBuf {
         .unwrap_or(p)
 }
 
-fn main() -> Result<()> {
-    let cli = Cli::parse();
+fn main() -> std::process::ExitCode {
+    // clap exits by itself with 2 on a usage error (and 0 for --help).
+    outcome::exit(run(Cli::parse()))
+}
+
+fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
         Cmd::Up {
             pipeline,
@@ -217,5 +227,81 @@ fn main() -> Result<()> {
         Cmd::Loadtest(a) => loadtest::run(&a),
         Cmd::Calibrate(a) => calibrate_cmd::run(&a),
         Cmd::Systemd(c) => systemd_cmd::run(&c),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every duration, timeout and rate flag refuses a negative, zero or non-finite value, in
+    /// both spellings, naming the flag and the value; clap exits 2 for it.
+    #[test]
+    fn durations_and_rates_must_be_positive_and_finite() {
+        let scenario = "deploy/scenarios/fig10a.toml";
+        let cases: &[(&[&str], &str)] = &[
+            (&["hz", "state"], "--duration"),
+            (&["echo", "state"], "--timeout"),
+            (&["up"], "--stop-timeout"),
+            (&["navigate", scenario], "--timeout"),
+            (&["navigate", scenario], "--speed"),
+            (&["navigate", scenario], "--phi-rate-limit"),
+            (&["loadtest"], "--duration"),
+            (&["loadtest"], "--rate"),
+            (&["loadtest"], "--budget-p99-ms"),
+            (&["sim"], "--duration"),
+            (&["sim"], "--frequency"),
+            (&["calibrate"], "--measure"),
+            (&["study", "ilc-straight"], "--duration"),
+        ];
+        for (cmd, flag) in cases {
+            for bad in ["-3", "0", "nan", "inf"] {
+                for spelled in [
+                    vec![flag.to_string(), bad.into()],
+                    vec![format!("{flag}={bad}")],
+                ] {
+                    let argv = std::iter::once("srs")
+                        .chain(cmd.iter().copied())
+                        .chain(spelled.iter().map(String::as_str));
+                    let e = match Cli::try_parse_from(argv) {
+                        Ok(_) => panic!("{cmd:?} {spelled:?} accepted"),
+                        Err(e) => e,
+                    };
+                    assert_eq!(e.kind(), clap::error::ErrorKind::ValueValidation, "{e}");
+                    assert_eq!(e.exit_code(), 2);
+                    let text = e.to_string();
+                    assert!(
+                        text.contains(&format!("invalid value '{bad}' for '{flag} "))
+                            && text.contains("must be a positive, finite number"),
+                        "{text}"
+                    );
+                }
+            }
+        }
+        // A list refuses any bad element.
+        assert!(Cli::try_parse_from(["srs", "loadtest", "--rate", "60,-1"]).is_err());
+        assert!(Cli::try_parse_from(["srs", "hz", "state", "--duration", "0.5"]).is_ok());
+    }
+
+    #[test]
+    fn the_judging_commands_list_their_exit_codes_in_help() {
+        use clap::CommandFactory;
+        let mut cli = Cli::command();
+        for path in [
+            &["navigate"][..],
+            &["loadtest"],
+            &["study", "ilc-straight"],
+            &["study", "fig7"],
+        ] {
+            let mut c = &mut cli;
+            for p in path {
+                c = c.find_subcommand_mut(p).expect("subcommand");
+            }
+            let help = c.render_long_help().to_string();
+            assert!(
+                help.contains("Exit codes (docs/exit-codes.md):") && help.contains("  3    "),
+                "{path:?}: {help}"
+            );
+        }
     }
 }

@@ -6,6 +6,7 @@
 //! planned path with its boxes, the body outline over time, the bending angles and a summary.
 
 use crate::chaos_cmd::Monkey;
+use crate::outcome::{Code, Outcome, positive};
 use crate::plot::{Panel, Series, write_svg};
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -29,16 +30,16 @@ pub struct NavArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Sim seconds per wall second (1 = real time).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = positive, allow_negative_numbers = true)]
     pub speed: f64,
     /// Limit the change of the steering offset, per second (the paper's overshoot remedy).
-    #[arg(long)]
+    #[arg(long, value_parser = positive, allow_negative_numbers = true)]
     pub phi_rate_limit: Option<f64>,
     /// Pipeline file (default deploy/pipelines/navigate.toml of this checkout).
     #[arg(long)]
     pub pipeline: Option<PathBuf>,
-    /// Give up after this many sim seconds (default: 3 × the planned time + 30 s).
-    #[arg(long)]
+    /// Give up this many sim seconds after the plan arrived (default: 3 × the planned time + 30 s).
+    #[arg(long, value_parser = positive, allow_negative_numbers = true)]
     pub timeout: Option<f64>,
     /// Box sides from a table written by `srs calibrate` (×1.5, the paper's safety factor).
     #[arg(long)]
@@ -63,8 +64,32 @@ pub struct Summary {
     pub collision_samples: usize,
     pub mocap_samples: usize,
     pub phi_rate_limit: Option<f64>,
+    /// `reached`, `missed`, `timed_out` or `interrupted`: what the exit code says
+    /// (docs/exit-codes.md).
+    pub outcome: &'static str,
+    /// Why the run did not do what was asked (`None` when it did): `goal missed by d m …`,
+    /// `timed out after T s …`, `safe state: role R given up after …`.
+    pub failure: Option<String>,
+    /// The supervisor's safe state, when a role was given up: its message.
+    pub safe_state: Option<String>,
+    /// When the safe state was reached, s since the pipeline started.
+    pub safe_state_at_s: Option<f64>,
+    /// Role restarts during the run.
+    pub restarts: u32,
     /// Sequence accounting of what the watcher received, per topic.
     pub topics: Vec<TopicStats>,
+}
+
+impl Summary {
+    /// The exit code and reason when the run did not do what was asked.
+    pub fn outcome(&self) -> Option<Outcome> {
+        let reason = self.failure.clone()?;
+        Some(match self.outcome {
+            "timed_out" => Outcome::timed_out(reason),
+            "interrupted" => Outcome::interrupted(reason),
+            _ => Outcome::missed(reason),
+        })
+    }
 }
 
 /// Received messages of a topic, the sequence numbers skipped within a publisher (messages this
@@ -90,6 +115,10 @@ struct Record {
     tracking_from: Option<f64>,
     done_at: Option<f64>,
     status: Option<TrackStatus>,
+    /// Why the watcher stopped before the tracker finished (a deadline passed).
+    timed_out: Option<String>,
+    /// Stopped by Ctrl-C.
+    interrupted: bool,
 }
 
 fn secs(ns: u64) -> f64 {
@@ -110,7 +139,11 @@ fn body_points(m: &MocapFrame) -> Vec<[f64; 2]> {
 }
 
 pub fn run(a: &NavArgs) -> Result<()> {
-    run_with(a, None).map(|_| ())
+    let summary = run_with(a, None)?;
+    match summary.outcome() {
+        Some(o) => Err(o.into()),
+        None => Ok(()),
+    }
 }
 
 /// The output directory of a run.
@@ -134,14 +167,15 @@ pub fn run_with(a: &NavArgs, monkey: Option<&mut Monkey>) -> Result<Summary> {
         bail!("--speed {}: must be in (0, 50]", a.speed);
     }
     let out = out_dir(a)?;
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let scenario_abs = std::fs::canonicalize(&a.scenario)?;
+    crate::outfile::create_dir(&out)?;
+    let scenario_abs = std::fs::canonicalize(&a.scenario)
+        .with_context(|| format!("resolving {}", a.scenario.display()))?;
     let tracker_cfg = out.join("tracker.toml");
     let mut tcfg = String::new();
     if let Some(r) = a.phi_rate_limit {
         let _ = writeln!(tcfg, "phi_rate_limit = {r}");
     }
-    std::fs::write(&tracker_cfg, tcfg)?;
+    crate::outfile::write(&tracker_cfg, tcfg)?;
     let pipeline_path = a
         .pipeline
         .clone()
@@ -173,7 +207,10 @@ pub fn run_with(a: &NavArgs, monkey: Option<&mut Monkey>) -> Result<Summary> {
                 ("speed".into(), a.speed.to_string()),
                 (
                     "tracker_config".into(),
-                    std::fs::canonicalize(&tracker_cfg)?.display().to_string(),
+                    std::fs::canonicalize(&tracker_cfg)
+                        .with_context(|| format!("resolving {}", tracker_cfg.display()))?
+                        .display()
+                        .to_string(),
                 ),
             ],
             // Roles log warnings only, unless the user asked for more.
@@ -206,11 +243,25 @@ pub fn run_with(a: &NavArgs, monkey: Option<&mut Monkey>) -> Result<Summary> {
     if restarts > 0 {
         println!("note: {restarts} role restart(s) during the run");
     }
+    let safe_state = outcome
+        .safe_state
+        .as_ref()
+        .map(|s| format!("safe state: {}", s.message));
     let Some(path) = rec.path else {
-        bail!("no path came back from the planner");
+        // Nothing was followed, so there is nothing to summarise: only the reason.
+        return Err(match (rec.timed_out, safe_state) {
+            _ if rec.interrupted => Outcome::interrupted("interrupted before a path came").into(),
+            (_, Some(s)) => Outcome::missed(s).into(),
+            (Some(t), None) => Outcome::timed_out(t).into(),
+            (None, None) => anyhow::anyhow!("no path came back from the planner"),
+        });
     };
     if path.status() != PathStatus::Ok {
-        bail!("the planner could not plan {}: {}", sc.name, path.reason);
+        return Err(Outcome::missed(format!(
+            "the planner could not plan {}: {}",
+            sc.name, path.reason
+        ))
+        .into());
     }
     let boxes = srs_planner::msgs::footprints_of_path(&path);
     let nodes = path.nodes();
@@ -299,11 +350,55 @@ pub fn run_with(a: &NavArgs, monkey: Option<&mut Monkey>) -> Result<Summary> {
         )
     });
     let status = rec.status.unwrap_or(TrackStatus::Idle);
+    let reached = status == TrackStatus::Done
+        && pos_err <= goal.position_tolerance
+        && head_err.abs() <= goal.heading_tolerance;
+    // The first cause wins: a given-up role explains a timeout or a miss that follows it.
+    let failure = if reached && collisions == 0 {
+        None
+    } else if rec.interrupted {
+        Some("interrupted before the tracker finished".to_owned())
+    } else if let Some(s) = &safe_state {
+        Some(s.clone())
+    } else if let Some(t) = &rec.timed_out {
+        Some(format!("{t} ({pos_err:.3} m from the goal)"))
+    } else if collisions > 0 {
+        Some(format!(
+            "collision: the body touched an obstacle or a wall in {collisions} mocap samples"
+        ))
+    } else if status == TrackStatus::Failed {
+        let worst = rec
+            .steering
+            .iter()
+            .map(|s| s.cross_track)
+            .fold(0.0, f64::max);
+        Some(format!(
+            "goal missed by {pos_err:.3} m: the tracker gave up (cross-track error {worst:.3} m \
+             over its limit)"
+        ))
+    } else if status != TrackStatus::Done {
+        Some(format!("the tracker did not finish (status {status:?})"))
+    } else if pos_err.is_nan() || pos_err > goal.position_tolerance {
+        Some(format!(
+            "goal missed by {pos_err:.3} m (tolerance {:.3} m)",
+            goal.position_tolerance
+        ))
+    } else {
+        Some(format!(
+            "goal heading missed by {:.3} rad (tolerance {:.3} rad)",
+            head_err.abs(),
+            goal.heading_tolerance
+        ))
+    };
+    let code = match &failure {
+        None => Code::Done,
+        Some(_) if rec.interrupted => Code::Interrupted,
+        Some(_) if safe_state.is_none() && rec.timed_out.is_some() => Code::TimedOut,
+        Some(_) => Code::Missed,
+    };
     let summary = Summary {
         scenario: sc.name.clone(),
-        reached: status == TrackStatus::Done
-            && pos_err <= goal.position_tolerance
-            && head_err.abs() <= goal.heading_tolerance,
+        reached,
         tracker_status: format!("{status:?}").to_lowercase(),
         final_position_error_m: pos_err,
         final_heading_error_rad: head_err,
@@ -325,13 +420,24 @@ pub fn run_with(a: &NavArgs, monkey: Option<&mut Monkey>) -> Result<Summary> {
         collision_samples: collisions,
         mocap_samples: tracked_mocap.len(),
         phi_rate_limit: a.phi_rate_limit,
+        outcome: match code {
+            Code::Done => "reached",
+            Code::TimedOut => "timed_out",
+            Code::Interrupted => "interrupted",
+            _ => "missed",
+        },
+        failure,
+        safe_state: outcome.safe_state.as_ref().map(|s| s.message.clone()),
+        safe_state_at_s: outcome.safe_state.as_ref().map(|s| s.at_s),
+        restarts,
         topics: rec.topics.clone(),
     };
+    // The summary first: a full disk below must not hide what the run did.
+    print_summary(&summary, &goal);
     let mut csv = String::from("t_s,excursion_m\n");
     for (t, e) in &outside {
         let _ = writeln!(csv, "{t:.4},{e:.4}");
     }
-    std::fs::write(out.join("outside.csv"), csv)?;
     write_outputs(
         &out,
         &sc,
@@ -342,8 +448,8 @@ pub fn run_with(a: &NavArgs, monkey: Option<&mut Monkey>) -> Result<Summary> {
         &tracked_mocap,
         &rec.commands,
         &summary,
+        csv,
     )?;
-    print_summary(&summary, &goal);
     println!("picture: {}", out.join("navigate.svg").display());
     Ok(summary)
 }
@@ -384,6 +490,9 @@ fn print_summary(s: &Summary, goal: &srs_scenario::Goal) {
         "farthest outside the boxes", s.max_excursion_m
     );
     println!("{:<34} {}", "samples with a collision", s.collision_samples);
+    if let Some(f) = &s.failure {
+        println!("{:<34} {f}", "why not");
+    }
 }
 
 /// The navigation node: waits for the roles, requests the plan, records until the end.
@@ -407,19 +516,35 @@ fn watch(
     let mut ready = std::collections::BTreeSet::new();
     let mut rec = Record::default();
     let started = Instant::now();
-    let mut requested = false;
+    let mut requested: Option<Instant> = None;
     let mut bar: Option<indicatif::ProgressBar> = None;
-    let mut deadline: Option<f64> = None;
+    // Sim time to give up at, and the seconds allowed.
+    let mut deadline: Option<(f64, f64)> = None;
     let mut failure: Option<String> = None;
+    // Set on every stop of ours: `Shell::run` ending without it was Ctrl-C (SIGINT/SIGTERM).
+    let mut ended = false;
+    let stop = |ended: &mut bool| {
+        *ended = true;
+        Flow::Stop
+    };
     shell.run(|ctx| {
         let now = ctx.now;
+        let mut safe_state = false;
         while let Some(h) = heartbeats.recv()? {
             if h.state() == Some(RoleState::Ready) {
                 ready.insert(h.role.as_str().to_owned());
             }
+            // The supervisor degrades when it gives a role up and holds the roles that command
+            // the snake: nothing moves any more, so the run is over (its reason comes with the
+            // launcher's outcome).
+            safe_state |= h.role.as_str() == "supervisor" && h.state() == Some(RoleState::Degraded);
             if let Some(m) = monkey.as_deref_mut() {
                 m.on_heartbeat(&h, now);
             }
+        }
+        if safe_state {
+            eprintln!("the supervisor reached a safe state; stopping");
+            return Ok(stop(&mut ended));
         }
         let mut seen = |topic: &str, n: usize| {
             if n > 0
@@ -447,12 +572,12 @@ fn watch(
             m.tick(now, rec.tracking_from.is_some());
         }
         let now_sim = rec.states.last().map(|s| secs(s.header.stamp_ns));
-        if !requested {
+        let Some(requested_at) = requested else {
             if started.elapsed() > Duration::from_secs(60) {
                 failure = Some(format!(
-                    "roles not ready after 60 s: have {ready:?}, need {needed:?}"
+                    "timed out after 60 s waiting for the roles: have {ready:?}, need {needed:?}"
                 ));
-                return Ok(Flow::Stop);
+                return Ok(stop(&mut ended));
             }
             let pose_ok = rec.states.last().is_some_and(|s| s.pose_valid != 0);
             if needed.iter().all(|r| ready.contains(*r)) && pose_ok {
@@ -461,15 +586,19 @@ fn watch(
                     srs_msgs::PlannerKind::from_u8(request.planner).map_or("?", |p| p.as_str())
                 );
                 requests.send(request)?;
-                requested = true;
+                requested = Some(Instant::now());
             }
             return Ok(Flow::Continue);
+        };
+        if rec.path.is_none() && requested_at.elapsed() > Duration::from_secs(60) {
+            failure = Some("timed out after 60 s waiting for the planner's path".into());
+            return Ok(stop(&mut ended));
         }
         while let Some(p) = paths.recv()? {
             if p.request_id == request.request_id && rec.path.is_none() {
                 if p.status() != PathStatus::Ok {
                     rec.path = Some(p);
-                    return Ok(Flow::Stop);
+                    return Ok(stop(&mut ended));
                 }
                 let planned = p.nodes().last().map_or(0.0, |n| n.t);
                 eprintln!(
@@ -488,7 +617,8 @@ fn watch(
                 );
                 bar = Some(b);
                 rec.path = Some(p);
-                deadline = Some(now_sim.unwrap_or(0.0) + timeout.unwrap_or(3.0 * planned + 30.0));
+                let allowed = timeout.unwrap_or(3.0 * planned + 30.0);
+                deadline = Some((now_sim.unwrap_or(0.0) + allowed, allowed));
             }
         }
         while let Some(s) = steering.recv()? {
@@ -513,19 +643,20 @@ fn watch(
                     if let Some(b) = &bar {
                         b.finish_and_clear();
                     }
-                    return Ok(Flow::Stop);
+                    return Ok(stop(&mut ended));
                 }
                 rec.status = Some(status);
             }
             rec.steering.push(s);
         }
-        if let (Some(d), Some(t)) = (deadline, now_sim)
+        if let (Some((d, allowed)), Some(t)) = (deadline, now_sim)
             && t > d
         {
             failure = Some(format!(
-                "timed out at sim time {t:.1} s before the tracker finished"
+                "timed out after {allowed:.1} s (sim) following the path, before the tracker \
+                 finished"
             ));
-            return Ok(Flow::Stop);
+            return Ok(stop(&mut ended));
         }
         Ok(Flow::Continue)
     })?;
@@ -547,9 +678,9 @@ fn watch(
         stats("command", commands.stats()),
         stats("path", paths.stats()),
     ];
-    if let Some(f) = failure {
-        eprintln!("{f}");
-    }
+    // Said by the caller, with the distance left.
+    rec.timed_out = failure;
+    rec.interrupted = !ended;
     Ok(rec)
 }
 
@@ -564,15 +695,21 @@ fn write_outputs(
     mocap: &[&MocapFrame],
     commands: &[GaitCommand],
     summary: &Summary,
+    outside_csv: String,
 ) -> Result<()> {
-    std::fs::write(
-        out.join("summary.json"),
-        serde_json::to_string_pretty(summary)?,
-    )?;
-    std::fs::write(
-        out.join("path.json"),
+    // Every file is tried: one that does not fit (a quota, a full disk) does not cost the others.
+    let mut failed: Vec<String> = Vec::new();
+    let mut put = |name: &str, bytes: String| {
+        if let Err(e) = crate::outfile::write(&out.join(name), bytes) {
+            failed.push(format!("{e:#}"));
+        }
+    };
+    put("summary.json", serde_json::to_string_pretty(summary)?);
+    put(
+        "path.json",
         serde_json::to_string_pretty(&srs_msgs::Message::to_json(path))?,
-    )?;
+    );
+    put("outside.csv", outside_csv);
     let mut trace = String::from("t_s,x_m,y_m,theta_rad,speed_mps,angle0,angle1,angle2,angle3\n");
     for s in states {
         let _ = writeln!(
@@ -589,7 +726,7 @@ fn write_outputs(
             s.angle[3]
         );
     }
-    std::fs::write(out.join("state.csv"), trace)?;
+    put("state.csv", trace);
     let mut st = String::from("t_s,phi,waypoint,cross_track_m,status\n");
     for s in steering {
         let _ = writeln!(
@@ -602,7 +739,7 @@ fn write_outputs(
             s.status
         );
     }
-    std::fs::write(out.join("steering.csv"), st)?;
+    put("steering.csv", st);
     let mut body = String::from("t_s,markers_xy\n");
     for m in mocap {
         let pts: Vec<String> = m
@@ -612,7 +749,7 @@ fn write_outputs(
             .collect();
         let _ = writeln!(body, "{:.4},{}", secs(m.header.stamp_ns), pts.join(" "));
     }
-    std::fs::write(out.join("body.csv"), body)?;
+    put("body.csv", body);
     let mut cmd = String::from(
         "t_s,phi,iteration,enable,duty_pos0,duty_neg0,duty_pos1,duty_neg1,duty_pos2,duty_neg2,duty_pos3,duty_neg3\n",
     );
@@ -630,7 +767,7 @@ fn write_outputs(
         }
         cmd.push('\n');
     }
-    std::fs::write(out.join("commands.csv"), cmd)?;
+    put("commands.csv", cmd);
 
     // The picture: arena, obstacles, boxes, plan, body outlines every 2 s, centroid track.
     let Some(arena) = sc.arena.as_ref() else {
@@ -729,7 +866,20 @@ fn write_outputs(
             .collect(),
         ..Default::default()
     };
-    write_svg(&out.join("navigate.svg"), (1000, 800), 1, 1, &[plan_panel])?;
-    write_svg(&out.join("angles.svg"), (1200, 400), 1, 1, &[angle_panel])?;
+    for (name, size, panel) in [
+        ("navigate.svg", (1000, 800), plan_panel),
+        ("angles.svg", (1200, 400), angle_panel),
+    ] {
+        if let Err(e) = write_svg(&out.join(name), size, 1, 1, &[panel]) {
+            failed.push(format!("{e:#}"));
+        }
+    }
+    if !failed.is_empty() {
+        bail!(
+            "{} output file(s) not written: {}",
+            failed.len(),
+            failed.join("; ")
+        );
+    }
     Ok(())
 }

@@ -91,7 +91,7 @@ pub fn run(a: &CmdArgs) -> Result<()> {
         cfg.controller.pid.gains = vec![g];
         cfg.validate()?;
     }
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    crate::outfile::create_dir(&a.out)?;
     if a.tune {
         return tune(a, &cfg);
     }
@@ -382,7 +382,7 @@ fn write_outputs(a: &CmdArgs, cfg: &SweepConfig, res: &SweepResult) -> Result<()
         );
     }
     let sweep_csv = a.out.join("sweep.csv");
-    std::fs::write(&sweep_csv, csv)?;
+    crate::outfile::write(&sweep_csv, csv)?;
 
     let mut runs = String::from(
         "law,frequency_hz,seed,speed_m_s,amplitude_rad,amp_mean_rad,amp_max_rel_err,mse_deg2,lag_deg,mse_lag_removed_deg2,fundamental_rad,third_harmonic_rad\n",
@@ -406,7 +406,7 @@ fn write_outputs(a: &CmdArgs, cfg: &SweepConfig, res: &SweepResult) -> Result<()
         );
     }
     let runs_csv = a.out.join("runs.csv");
-    std::fs::write(&runs_csv, runs)?;
+    crate::outfile::write(&runs_csv, runs)?;
 
     let mut traces = String::from("law,frequency_hz,module,t_s,angle_deg,reference_deg\n");
     for r in res.runs.iter().filter(|r| r.trace.is_some()) {
@@ -425,7 +425,7 @@ fn write_outputs(a: &CmdArgs, cfg: &SweepConfig, res: &SweepResult) -> Result<()
         }
     }
     let traces_csv = a.out.join("traces.csv");
-    std::fs::write(&traces_csv, traces)?;
+    crate::outfile::write(&traces_csv, traces)?;
 
     let mut panels = vec![speed_panel(res)];
     for &f in &cfg.trace_frequencies {
@@ -586,7 +586,7 @@ fn tune(a: &CmdArgs, cfg: &SweepConfig) -> Result<()> {
         }
     }
     let path = a.out.join("tune.csv");
-    std::fs::write(&path, csv)?;
+    crate::outfile::write(&path, csv)?;
     println!("(best 15 of {total}; all in {})", path.display());
     Ok(())
 }

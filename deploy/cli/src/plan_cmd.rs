@@ -121,10 +121,10 @@ fn emit(text: &str) -> Result<()> {
 
 fn write_svg(out: &Path, problem: &Problem, plan: Option<&Plan>) -> Result<()> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        crate::outfile::create_dir(dir)?;
     }
     let svg = plan_svg(problem, plan, 900)?;
-    std::fs::write(out, svg).with_context(|| format!("writing {}", out.display()))
+    crate::outfile::write(out, svg)
 }
 
 fn ratio(length: f64, lower_bound: f64) -> Option<f64> {

@@ -209,27 +209,35 @@ pub fn write_svg(
     cols: usize,
     panels: &[Panel],
 ) -> Result<()> {
-    svg_grid(path, size, rows, cols, panels, draw_panel)
+    // A closure, not `draw_panel` itself: `svg_grid` needs it for every backend lifetime.
+    #[allow(clippy::redundant_closure)]
+    svg_grid(path, size, rows, cols, panels, |a, p| draw_panel(a, p))
 }
 
-/// An SVG of `items` drawn by `draw`, one per cell of a `rows` × `cols` grid.
-pub fn svg_grid<'p, T>(
-    path: &'p Path,
+/// An SVG of `items` drawn by `draw`, one per cell of a `rows` × `cols` grid. Drawn in memory,
+/// then written whole by [`crate::outfile::write`].
+pub fn svg_grid<T>(
+    path: &Path,
     size: (u32, u32),
     rows: usize,
     cols: usize,
     items: &[T],
-    draw: impl Fn(&DrawingArea<SVGBackend<'p>, plotters::coord::Shift>, &T) -> Result<()>,
+    draw: impl for<'a> Fn(&DrawingArea<SVGBackend<'a>, plotters::coord::Shift>, &T) -> Result<()>,
 ) -> Result<()> {
-    let root = SVGBackend::new(path, size).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-    let areas = root.split_evenly((rows.max(1), cols.max(1)));
-    for (area, item) in areas.iter().zip(items) {
-        draw(area, item)?;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        let drawn = || -> Result<()> {
+            root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+            let areas = root.split_evenly((rows.max(1), cols.max(1)));
+            for (area, item) in areas.iter().zip(items) {
+                draw(area, item)?;
+            }
+            root.present().map_err(|e| anyhow!("{e}"))
+        };
+        drawn().with_context(|| format!("drawing {}", path.display()))?;
     }
-    root.present()
-        .map_err(|e| anyhow!("{e}"))
-        .with_context(|| format!("writing {}", path.display()))
+    crate::outfile::write(path, svg)
 }
 
 #[cfg(test)]

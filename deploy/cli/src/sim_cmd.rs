@@ -15,7 +15,7 @@ pub struct SimArgs {
     #[arg(long, default_value = "deploy/scenarios/ilc-straight.toml")]
     pub scenario: PathBuf,
     /// Sim seconds (default: the scenario's duration, else 20).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::outcome::positive, allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Output directory for CSV and SVG.
     #[arg(long, default_value = "out/sim")]
@@ -27,7 +27,7 @@ pub struct SimArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Override the gait frequency, Hz.
-    #[arg(long)]
+    #[arg(long, value_parser = crate::outcome::positive, allow_negative_numbers = true)]
     pub frequency: Option<f64>,
     /// Override the steering offset φ.
     #[arg(long)]
@@ -63,7 +63,7 @@ fn write_csv(path: &Path, header: &str, rows: impl Iterator<Item = Vec<f64>>) ->
         let cells: Vec<String> = r.iter().map(|v| format!("{v:.6}")).collect();
         let _ = writeln!(s, "{}", cells.join(","));
     }
-    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
+    crate::outfile::write(path, s)
 }
 
 pub fn run(a: &SimArgs) -> Result<()> {
@@ -103,7 +103,7 @@ pub fn run(a: &SimArgs) -> Result<()> {
             theta: p.theta,
         })?;
     }
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    crate::outfile::create_dir(&a.out)?;
     let dt: f64 = 0.001;
     let record_every = (1.0 / 60.0 / dt).round() as u64;
     let mut rows: Vec<(f64, Pose, [f64; srs_sim::MAX_MODULES])> = Vec::new();
@@ -131,6 +131,41 @@ pub fn run(a: &SimArgs) -> Result<()> {
     }
     bar.finish_and_clear();
     let summary = summarize(&rows.iter().map(|r| (r.0, r.1)).collect::<Vec<_>>());
+    // The summary before the files: a full disk must not hide what the run did.
+    println!(
+        "srs sim: scenario {} seed {seed}, {:.2} Hz, phi {:+.2}, {duration} s",
+        sc.name, gait.frequency_hz, gait.steering_offset
+    );
+    println!(
+        "{:<22} {:>10}",
+        "path length (m)",
+        format!("{:.3}", summary.path_length)
+    );
+    println!(
+        "{:<22} {:>10}",
+        "displacement (m)",
+        format!("{:.3}", summary.displacement)
+    );
+    println!(
+        "{:<22} {:>10}",
+        "mean speed (m/s)",
+        format!("{:.3}", summary.mean_speed)
+    );
+    println!(
+        "{:<22} {:>10}",
+        "heading change (rad)",
+        format!("{:+.3}", summary.heading_change)
+    );
+    let per_m = if summary.path_length > 0.0 {
+        summary.heading_change / summary.path_length
+    } else {
+        0.0
+    };
+    println!(
+        "{:<22} {:>10}",
+        "heading drift (rad/m)",
+        format!("{per_m:+.3}")
+    );
     write_csv(
         &a.out.join("path.csv"),
         "t_s,x_m,y_m,theta_rad",
@@ -176,40 +211,6 @@ pub fn run(a: &SimArgs) -> Result<()> {
     };
     let svg = a.out.join("sim.svg");
     write_svg(&svg, (1400, 560), 1, 2, &[path_panel, angle_panel])?;
-    println!(
-        "srs sim: scenario {} seed {seed}, {:.2} Hz, phi {:+.2}, {duration} s",
-        sc.name, gait.frequency_hz, gait.steering_offset
-    );
-    println!(
-        "{:<22} {:>10}",
-        "path length (m)",
-        format!("{:.3}", summary.path_length)
-    );
-    println!(
-        "{:<22} {:>10}",
-        "displacement (m)",
-        format!("{:.3}", summary.displacement)
-    );
-    println!(
-        "{:<22} {:>10}",
-        "mean speed (m/s)",
-        format!("{:.3}", summary.mean_speed)
-    );
-    println!(
-        "{:<22} {:>10}",
-        "heading change (rad)",
-        format!("{:+.3}", summary.heading_change)
-    );
-    let per_m = if summary.path_length > 0.0 {
-        summary.heading_change / summary.path_length
-    } else {
-        0.0
-    };
-    println!(
-        "{:<22} {:>10}",
-        "heading drift (rad/m)",
-        format!("{per_m:+.3}")
-    );
     println!(
         "wrote {}, {}, {}",
         a.out.join("path.csv").display(),

@@ -1,5 +1,6 @@
 //! `srs study …`: the commands that reproduce the paper's figures on the simulator.
 
+use crate::outcome::{Outcome, STUDY_EXIT, positive};
 use crate::plot::{Panel, Series, write_svg};
 use crate::sim_cmd::sim_params;
 use anyhow::{Context, Result};
@@ -12,10 +13,13 @@ use std::path::PathBuf;
 #[derive(Debug, Clone, Subcommand)]
 pub enum Study {
     /// Paper Fig. 4: straight gait open loop vs ILC (amplitudes, observation window, paths).
+    #[command(after_help = STUDY_EXIT)]
     IlcStraight(IlcArgs),
     /// Paper Fig. A1: speed vs gait frequency, ILC vs PID, repeats, bending-angle MSE.
+    #[command(after_help = STUDY_EXIT)]
     IlcVsPid(crate::pid_study_cmd::CmdArgs),
     /// Paper Fig. 7-8: planner success rate and time vs number of obstacles.
+    #[command(after_help = STUDY_EXIT)]
     Fig7(crate::fig7_cmd::CmdArgs),
 }
 
@@ -32,7 +36,7 @@ pub struct IlcArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Sim seconds (default: the scenario's).
-    #[arg(long)]
+    #[arg(long, value_parser = positive, allow_negative_numbers = true)]
     pub duration: Option<f64>,
 }
 
@@ -60,7 +64,7 @@ fn ilc_straight(a: &IlcArgs) -> Result<()> {
     }
     let st = run_study(&cfg)?;
     let n = cfg.controller.gait.modules;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    crate::outfile::create_dir(&a.out)?;
 
     println!(
         "ILC straight gait (paper Fig. 4): scenario {}, seed {}, {:.2} Hz, k = {}, {} s",
@@ -114,7 +118,7 @@ fn ilc_straight(a: &IlcArgs) -> Result<()> {
         csv.push('\n');
         println!("{line}");
     }
-    std::fs::write(a.out.join("periods.csv"), csv)?;
+    crate::outfile::write(&a.out.join("periods.csv"), csv)?;
     let mut trace = String::from("t_s,run");
     for i in 0..n {
         let _ = write!(trace, ",angle{i}_rad");
@@ -130,8 +134,10 @@ fn ilc_straight(a: &IlcArgs) -> Result<()> {
             let _ = writeln!(trace, ",{:.5},{:.5},{:.5}", p.x, p.y, p.theta);
         }
     }
-    std::fs::write(a.out.join("trace.csv"), trace)?;
+    crate::outfile::write(&a.out.join("trace.csv"), trace)?;
 
+    let amplitudes_ok = st.error_5th.is_some_and(|e| e <= 0.05);
+    let drift_ok = st.drift_reduction() >= 0.8;
     let e5 = st
         .error_5th
         .map_or("n/a".into(), |e| format!("{:.1} %", e * 100.0));
@@ -144,7 +150,7 @@ fn ilc_straight(a: &IlcArgs) -> Result<()> {
         "{:<46} {:>14} {:>10}",
         "8 amplitudes within ±5 % by 5th learning period",
         e5,
-        yes(st.error_5th.is_some_and(|e| e <= 0.05))
+        yes(amplitudes_ok)
     );
     println!("{:<46} {:>14}", "first learning period within ±5 %", within);
     println!(
@@ -164,7 +170,7 @@ fn ilc_straight(a: &IlcArgs) -> Result<()> {
         "{:<46} {:>14} {:>10}",
         "drift reduction (≥ 80 %)",
         format!("{:.1} %", st.drift_reduction() * 100.0),
-        yes(st.drift_reduction() >= 0.8)
+        yes(drift_ok)
     );
 
     let t_end = cfg.duration;
@@ -219,7 +225,27 @@ fn ilc_straight(a: &IlcArgs) -> Result<()> {
         a.out.join("trace.csv").display(),
         svg.display()
     );
-    Ok(())
+    let mut missed = Vec::new();
+    if !amplitudes_ok {
+        missed.push(format!(
+            "amplitudes within ±5 % by the 5th learning period ({e5})"
+        ));
+    }
+    if !drift_ok {
+        missed.push(format!(
+            "drift reduction ≥ 80 % ({:.1} %)",
+            st.drift_reduction() * 100.0
+        ));
+    }
+    if missed.is_empty() {
+        Ok(())
+    } else {
+        Err(Outcome::missed(format!(
+            "ilc-straight did not reproduce Fig. 4: {}",
+            missed.join("; ")
+        ))
+        .into())
+    }
 }
 
 fn yes(b: bool) -> &'static str {

@@ -52,6 +52,7 @@ use procs::{Target, Watch, process_name};
 use report::{PipelineResult, RawResult, Report, Settings, StepResult, SweepResult, provenance};
 use station::{check_station_template, station_max_snakes, station_pipeline};
 
+use crate::outcome::Outcome;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -75,10 +76,10 @@ pub struct LoadArgs {
     pub snakes: u16,
     /// Telemetry rate per snake, Hz; a comma-separated list runs each (default 60; with
     /// --sweep 60,1000).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', value_parser = crate::outcome::positive, allow_negative_numbers = true)]
     pub rate: Vec<f64>,
     /// Seconds of load per step (for the baseline and for the pipeline each).
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, value_parser = crate::outcome::positive, allow_negative_numbers = true)]
     pub duration: f64,
     /// Telemetry payload: `telemetry` (the real message, 224 B) or a load-sample class: 64, 256,
     /// 1K, 4K, 16K, 64K, 256K, 1M; a comma-separated list runs each.
@@ -100,7 +101,7 @@ pub struct LoadArgs {
     #[arg(long, default_value_t = 1024)]
     pub max_snakes: u16,
     /// The sweep's budget: p99 end to end at most this many ms (and no loss).
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, value_parser = crate::outcome::positive, allow_negative_numbers = true)]
     pub budget_p99_ms: f64,
     /// Bisection steps of a sweep between the last count that held and the first that broke.
     #[arg(long, default_value_t = 2)]
@@ -515,7 +516,7 @@ fn step_pipeline(env: &Env, spec: &Spec, dir: &Path) -> Result<Pipeline> {
         (Chain::Station, Some(template)) => {
             let text = station_pipeline(template, spec.snakes, &env.exe_dir)?;
             let path = dir.join("pipeline.toml");
-            std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+            crate::outfile::write(&path, text)?;
             Pipeline::load(&path).with_context(|| format!("the generated {}", path.display()))
         }
     }
@@ -874,7 +875,7 @@ pub fn run(a: &LoadArgs) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out/loadtest"));
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    crate::outfile::create_dir(&out)?;
     let prefix = a
         .prefix
         .clone()
@@ -1062,13 +1063,15 @@ pub fn run(a: &LoadArgs) -> Result<()> {
         interrupted,
     };
     let json = out.join("report.json");
-    std::fs::write(&json, serde_json::to_string_pretty(&report)?)
-        .with_context(|| format!("writing {}", json.display()))?;
+    crate::outfile::write(&json, serde_json::to_string_pretty(&report)?)?;
     let svg = out.join("latency.svg");
     plot(&svg, &report)?;
     println!("\nwrote {} and {}", json.display(), svg.display());
     if interrupted {
-        bail!("interrupted; the report holds what was measured until then");
+        return Err(Outcome::interrupted(
+            "interrupted; the report holds what was measured until then",
+        )
+        .into());
     }
     let failed = report
         .steps
@@ -1082,7 +1085,45 @@ pub fn run(a: &LoadArgs) -> Result<()> {
             json.display()
         );
     }
-    Ok(())
+    budget_outcome(&report, a.sweep).map_or(Ok(()), |o| Err(o.into()))
+}
+
+/// A plain run misses when a step broke the budget; a sweep, when not even its first count held.
+fn budget_outcome(report: &Report, sweep: bool) -> Option<Outcome> {
+    let limit = report.settings.budget_p99_ms;
+    if sweep {
+        let none: Vec<String> = report
+            .sweeps
+            .iter()
+            .filter(|s| s.largest_held.is_none())
+            .map(|s| format!("{} chain at {} Hz", s.chain.as_str(), s.rate_hz))
+            .collect();
+        return (!none.is_empty()).then(|| {
+            Outcome::missed(format!(
+                "no snake count held the budget (p99 ≤ {limit} ms, no loss): {}",
+                none.join(", ")
+            ))
+        });
+    }
+    let broke: Vec<String> = report
+        .steps
+        .iter()
+        .filter(|s| !s.budget.held)
+        .map(|s| {
+            format!(
+                "{} snake(s) at {} Hz: {}",
+                s.spec.snakes,
+                s.spec.rate_hz,
+                s.budget.reason.as_deref().unwrap_or("broke")
+            )
+        })
+        .collect();
+    (!broke.is_empty()).then(|| {
+        Outcome::missed(format!(
+            "the budget (p99 ≤ {limit} ms, no loss) broke: {}",
+            broke.join("; ")
+        ))
+    })
 }
 
 #[cfg(test)]
@@ -1108,6 +1149,45 @@ mod tests {
         let mut s = Search::new(1, 8, 3);
         s.record(1, false);
         assert_eq!((s.next(), s.held), (None, None));
+    }
+
+    #[test]
+    fn the_exit_code_follows_the_budget() {
+        use crate::outcome::Code;
+        let mut r = fixtures::report(&[(1, 64), (2, 64)], false);
+        for s in &mut r.steps {
+            s.budget = budget(s.pipeline.as_ref(), None, 5_000.0);
+        }
+        assert_eq!(budget_outcome(&r, false), None);
+        r.steps[1].budget = budget(Some(&fixtures::pipeline(6_000.0, 0)), None, 5_000.0);
+        let o = budget_outcome(&r, false).expect("a broken budget misses");
+        assert_eq!(o.code, Code::Missed);
+        assert_eq!(
+            o.reason,
+            "the budget (p99 ≤ 5 ms, no loss) broke: 2 snake(s) at 60 Hz: p99 end to end 6000 µs \
+             > 5000 µs"
+        );
+        // A sweep expects its last counts to break: only no count held at all misses.
+        let sweep = |held| SweepResult {
+            chain: Chain::Echo,
+            max_snakes: 8,
+            rate_hz: 1000.0,
+            payload_bytes: 64,
+            wait: WaitMode::Event,
+            largest_held: held,
+            first_broken: Some(8),
+            broken_reason: None,
+        };
+        r.sweeps = vec![sweep(Some(4))];
+        assert_eq!(budget_outcome(&r, true), None);
+        r.sweeps.push(sweep(None));
+        assert_eq!(
+            budget_outcome(&r, true).map(|o| o.reason),
+            Some(
+                "no snake count held the budget (p99 ≤ 5 ms, no loss): echo chain at 1000 Hz"
+                    .into()
+            )
+        );
     }
 
     #[test]

@@ -311,7 +311,9 @@ pub(super) fn plot(path: &Path, r: &Report) -> Result<()> {
     let cols = if n == 1 { 1 } else { 2 };
     let rows = n.div_ceil(cols);
     let size = (700 * cols as u32, 450 * rows as u32);
-    crate::plot::svg_grid(path, size, rows, cols, &charts, draw)
+    // A closure, not `draw` itself: `svg_grid` needs it for every backend lifetime.
+    #[allow(clippy::redundant_closure)]
+    crate::plot::svg_grid(path, size, rows, cols, &charts, |a, c| draw(a, c))
 }
 
 #[cfg(test)]
