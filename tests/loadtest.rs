@@ -50,15 +50,18 @@ fn check_topics(topics: &Value, expected: &[String], per_stream: u64, slack: u64
     }
 }
 
-/// Runs `srs ARGS --out OUT` under `prefix` and returns its stdout, once it has succeeded.
+/// Runs `srs ARGS --out OUT` under `prefix` and returns its stdout, once it has run. A broken
+/// budget (exit 1, a loaded machine) is a measurement, not a failure of these tests, which check
+/// the accounting; anything else but 0 is.
 fn loadtest(prefix: &str, out: &std::path::Path, args: &[&str], timeout: Duration) -> String {
     let mut a = args.to_vec();
     a.extend(["--out", out.to_str().unwrap()]);
     let output = run(&mut srs(prefix, &a), timeout);
     let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
     let stderr = String::from_utf8_lossy(&output.stderr);
+    let budget_broke = output.status.code() == Some(1) && stderr.contains("srs: the budget");
     assert!(
-        output.status.success(),
+        output.status.success() || budget_broke,
         "srs {} failed: {}\nstdout:\n{stdout}\nstderr:\n{stderr}",
         args.join(" "),
         output.status

@@ -251,3 +251,47 @@ fn ilc_straight(a: &IlcArgs) -> Result<()> {
 fn yes(b: bool) -> &'static str {
     if b { "yes" } else { "NO" }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::outcome::Code;
+
+    fn args(duration: f64, tag: &str) -> IlcArgs {
+        IlcArgs {
+            scenario: concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../scenarios/ilc-straight.toml"
+            )
+            .into(),
+            out: std::env::temp_dir().join(format!("srs-ilc-{tag}-{}", std::process::id())),
+            params: None,
+            seed: None,
+            duration: Some(duration),
+        }
+    }
+
+    #[test]
+    fn ilc_straight_misses_when_a_check_fails_and_passes_when_they_hold() {
+        // 6 s ends before the 5th learning period: the amplitude check cannot pass.
+        let a = args(6.0, "short");
+        let e = ilc_straight(&a).unwrap_err();
+        let o = e
+            .downcast_ref::<Outcome>()
+            .expect("an outcome, not an error");
+        assert_eq!(o.code, Code::Missed);
+        assert!(
+            o.reason
+                .starts_with("ilc-straight did not reproduce Fig. 4: amplitudes within ±5 %"),
+            "{o}"
+        );
+        assert!(
+            a.out.join("periods.csv").is_file(),
+            "outputs are still written"
+        );
+        std::fs::remove_dir_all(&a.out).unwrap();
+        let a = args(20.0, "full");
+        ilc_straight(&a).unwrap();
+        std::fs::remove_dir_all(&a.out).unwrap();
+    }
+}

@@ -526,7 +526,8 @@ fn step_pipeline(env: &Env, spec: &Spec, dir: &Path) -> Result<Pipeline> {
 /// reported; then the launcher stops the chain and cleans the prefix up.
 fn run_pipeline(env: &Env, spec: &Spec, dir: &Path, prefix: &str) -> Result<PipelineResult> {
     let pipeline = step_pipeline(env, spec, dir)?;
-    let dir_abs = std::fs::canonicalize(dir)?;
+    let dir_abs =
+        std::fs::canonicalize(dir).with_context(|| format!("resolving {}", dir.display()))?;
     let launcher = Launcher::new(
         pipeline,
         LauncherOptions {
