@@ -236,3 +236,36 @@ fn a_full_disk_names_the_file_keeps_the_summary_and_truncates_nothing() {
     assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
     std::fs::remove_dir_all(&base).unwrap();
 }
+
+#[test]
+fn a_2_mib_scenario_is_refused_before_anything_starts() {
+    let base = std::env::temp_dir().join(unique_prefix("nav_big"));
+    std::fs::create_dir_all(&base).unwrap();
+    let scenario = base.join("big.toml");
+    // Valid TOML all through: only its size can refuse it before the parser holds it.
+    let table = "[[obstacle]]\ncenter = [1.0, 1.0]\ndiameter = 0.1\n";
+    let mut text = String::from("name = \"big\"\n");
+    while text.len() < 2 << 20 {
+        text.push_str(table);
+    }
+    text.truncate(2 << 20);
+    std::fs::write(&scenario, text).unwrap();
+    let out = base.join("out");
+    let r = run(
+        Command::new(bin("srs"))
+            .args(["navigate"])
+            .arg(&scenario)
+            .arg("--out")
+            .arg(&out),
+        Duration::from_secs(30),
+    );
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(4), "{stderr}");
+    let refusal = format!(
+        "{} is 2 MiB; scenario files are limited to 1 MiB",
+        scenario.display()
+    );
+    assert!(stderr.contains(&refusal), "{stderr}");
+    assert!(!out.exists(), "the output directory was made");
+    std::fs::remove_dir_all(&base).unwrap();
+}
