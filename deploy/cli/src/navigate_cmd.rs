@@ -353,19 +353,10 @@ pub fn run_with(a: &NavArgs, monkey: Option<&mut Monkey>) -> Result<Summary> {
     let reached = status == TrackStatus::Done
         && pos_err <= goal.position_tolerance
         && head_err.abs() <= goal.heading_tolerance;
-    // The first cause wins: a given-up role explains a timeout or a miss that follows it.
-    let failure = if reached && collisions == 0 {
+    // The first cause first: a given-up role explains a timeout or a miss that follows it, and
+    // a timeout the distance left. A collision is said as well, whatever came first.
+    let goal_reason = if reached {
         None
-    } else if rec.interrupted {
-        Some("interrupted before the tracker finished".to_owned())
-    } else if let Some(s) = &safe_state {
-        Some(s.clone())
-    } else if let Some(t) = &rec.timed_out {
-        Some(format!("{t} ({pos_err:.3} m from the goal)"))
-    } else if collisions > 0 {
-        Some(format!(
-            "collision: the body touched an obstacle or a wall in {collisions} mocap samples"
-        ))
     } else if status == TrackStatus::Failed {
         let worst = rec
             .steering
@@ -389,6 +380,22 @@ pub fn run_with(a: &NavArgs, monkey: Option<&mut Monkey>) -> Result<Summary> {
             head_err.abs(),
             goal.heading_tolerance
         ))
+    };
+    let first = if rec.interrupted {
+        Some("interrupted before the tracker finished".to_owned())
+    } else if let Some(s) = &safe_state {
+        Some(s.clone())
+    } else if let Some(t) = &rec.timed_out {
+        Some(format!("{t} ({pos_err:.3} m from the goal)"))
+    } else {
+        goal_reason
+    };
+    let collision = (collisions > 0).then(|| {
+        format!("collision: the body touched an obstacle or a wall in {collisions} mocap samples")
+    });
+    let failure = match (first, collision) {
+        (Some(f), Some(c)) => Some(format!("{f}; {c}")),
+        (f, c) => f.or(c),
     };
     let code = match &failure {
         None => Code::Done,
