@@ -242,7 +242,7 @@ impl SimParams {
     pub fn load(path: impl AsRef<Path>) -> Result<Self, SimError> {
         Self::from_toml_str(&srs_msgs::files::read_input(
             path.as_ref(),
-            "sim parameters",
+            "sim parameter",
         )?)
     }
 
