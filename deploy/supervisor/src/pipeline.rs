@@ -17,12 +17,14 @@
 //! max_restarts = 5         # more restarts of one role than this …
 //! within_s = 30            # … within this many seconds: the role is given up, safe state
 //! heartbeat_timeout_s = 2  # a ready role silent this long (hung, SIGSTOPped) is killed
+//! healthy_after_s = 1      # a role ready this long before it exits restarts at once
 //! safe_stop = ["controller"] # roles stopped in the safe state: no commands, the link vents
 //! ```
 
 use serde::Deserialize;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 /// When a role that exited is started again (Erlang/OTP terms).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
@@ -97,6 +99,9 @@ pub struct Supervision {
     pub max_restarts: u32,
     pub within_s: f64,
     pub heartbeat_timeout_s: f64,
+    /// A role that was ready at least this long before it exited had a healthy run and is
+    /// restarted at once; an exit sooner (or a start that failed) is a crash loop: backoff.
+    pub healthy_after_s: f64,
     /// `None`: the `controller` role if there is one.
     pub safe_stop: Option<Vec<String>>,
 }
@@ -107,9 +112,36 @@ impl Default for Supervision {
             max_restarts: 5,
             within_s: 30.0,
             heartbeat_timeout_s: 2.0,
+            // One second ready is far past a role's start-up (tens of ms) and short enough
+            // that a role killed every few seconds (a chaos run, a flaky sensor) is never
+            // held back; a binary that dies on start never gets there.
+            healthy_after_s: 1.0,
             safe_stop: None,
         }
     }
+}
+
+/// The first crash-loop restart is immediate; each further one waits twice as long (from
+/// this step), up to [`BACKOFF_MAX`].
+pub const BACKOFF_STEP: Duration = Duration::from_millis(50);
+pub const BACKOFF_MAX: Duration = Duration::from_secs(5);
+
+/// When a role that exited (or failed to start) is started again: `(delay, next backoff)`.
+///
+/// `backoff` is the role's current backoff, `ready_for` how long the exited process had been
+/// ready (`None`: it never was, or it could not be started). A healthy run (ready for at least
+/// `healthy_after`) restarts at once and resets the backoff; anything else waits `backoff`,
+/// and the backoff doubles for the next one (50 ms, 100 ms, … up to 5 s). Backoff is for crash
+/// loops, not for a role that is killed now and then.
+pub fn restart_delay(
+    backoff: Duration,
+    ready_for: Option<Duration>,
+    healthy_after: Duration,
+) -> (Duration, Duration) {
+    if ready_for.is_some_and(|r| r >= healthy_after) {
+        return (Duration::ZERO, BACKOFF_STEP);
+    }
+    (backoff, (backoff * 2).clamp(BACKOFF_STEP, BACKOFF_MAX))
 }
 
 /// Restart times of one role inside the intensity window.
@@ -309,6 +341,7 @@ impl Pipeline {
         for (field, v) in [
             ("supervision.within_s", sup.within_s),
             ("supervision.heartbeat_timeout_s", sup.heartbeat_timeout_s),
+            ("supervision.healthy_after_s", sup.healthy_after_s),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(self.invalid(
@@ -539,6 +572,40 @@ restart = "transient"
         assert!(i.exceeded(3.0, 3, 10.0));
         let mut j = Intensity::default();
         assert!((0..20).all(|k| !j.exceeded(f64::from(k) * 4.0, 3, 10.0)));
+    }
+
+    #[test]
+    fn backoff_is_for_crash_loops() {
+        let healthy = Duration::from_secs(1);
+        let ms = Duration::from_millis;
+        // A role killed after a healthy run comes back at once, however often that happens.
+        let mut backoff = Duration::ZERO;
+        for _ in 0..10 {
+            let (delay, next) = restart_delay(backoff, Some(ms(2500)), healthy);
+            assert_eq!(delay, Duration::ZERO);
+            backoff = next;
+        }
+        // A crash loop (never ready, or dead soon after) backs off: 0, 50, 100, 200 ms …
+        let mut delays = Vec::new();
+        for ready_for in [None, Some(ms(10)), None, Some(ms(999)), None] {
+            let (delay, next) = restart_delay(backoff, ready_for, healthy);
+            delays.push(delay);
+            backoff = next;
+        }
+        assert_eq!(delays, [ms(50), ms(100), ms(200), ms(400), ms(800)]);
+        // … up to the cap, …
+        for _ in 0..20 {
+            backoff = restart_delay(backoff, None, healthy).1;
+        }
+        assert_eq!(backoff, BACKOFF_MAX);
+        // … and one healthy run ends it.
+        let (delay, next) = restart_delay(backoff, Some(healthy), healthy);
+        assert_eq!((delay, next), (Duration::ZERO, BACKOFF_STEP));
+        // A fresh role's first crash restarts at once.
+        assert_eq!(
+            restart_delay(Duration::ZERO, None, healthy).0,
+            Duration::ZERO
+        );
     }
 
     #[test]
