@@ -53,7 +53,7 @@ fn pipeline_runs_restarts_and_cleans_up() {
     let prefix = guard.prefix.clone();
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
-    let pipeline = write_loadgen_pipeline(&dir, "e2e");
+    let pipeline = write_loadgen_pipeline(&dir, "e2e", &echo_role("controller", "srs-loadgen"));
     let log = std::fs::File::create(dir.join("launcher.log")).unwrap();
     let mut launcher = Proc::spawn(
         "srs up",
@@ -125,4 +125,111 @@ fn pipeline_runs_restarts_and_cleans_up() {
     let left = leftovers(&prefix);
     assert!(left.is_empty(), "files left behind: {left:?}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The two-role loadgen pipeline in a fresh directory of its own: (directory, pipeline file).
+fn loadgen_pipeline(prefix: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    let dir = std::env::temp_dir().join(prefix);
+    std::fs::create_dir_all(&dir).unwrap();
+    let pipeline = write_loadgen_pipeline(&dir, "e2e", &echo_role("controller", "srs-loadgen"));
+    (dir, pipeline)
+}
+
+/// The pids of both roles once they report ready.
+fn ready_roles(prefix: &str) -> [u64; 2] {
+    wait_for(Duration::from_secs(30), || {
+        let hbs = heartbeats(prefix);
+        Some([ready_pid(&hbs, "link")?, ready_pid(&hbs, "controller")?])
+    })
+    .expect("link and controller never reported ready")
+}
+
+/// Reaps `pid` if it has exited (the test is the subreaper of the launcher's orphans).
+fn reaped(pid: u64) -> bool {
+    let mut status = 0;
+    // SAFETY: waiting for one pid without blocking; it is our child once orphaned.
+    unsafe { libc::waitpid(pid as i32, &mut status, libc::WNOHANG) == pid as i32 }
+}
+
+/// SIGKILLs and reaps the given processes on drop, then removes what the prefix left: a failed
+/// assertion still leaves nothing running.
+struct Orphans(Vec<u64>, String);
+
+impl Drop for Orphans {
+    fn drop(&mut self) {
+        for &pid in &self.0 {
+            if process_exists(pid as u32) {
+                signal(pid as u32, libc::SIGKILL);
+                let mut status = 0;
+                // SAFETY: reaping a process orphaned to this test.
+                unsafe { libc::waitpid(pid as i32, &mut status, 0) };
+            }
+        }
+        srs_runtime::cleanup_prefix(&self.1);
+    }
+}
+
+#[test]
+fn roles_die_with_a_killed_supervisor_even_when_stopped() {
+    // Orphans come to this process instead of init (which may never reap them), so that a
+    // dead role is seen as gone and its node as dead.
+    // SAFETY: a process attribute; no memory is involved.
+    assert_eq!(
+        unsafe { libc::prctl(libc::PR_SET_CHILD_SUBREAPER, 1) },
+        0,
+        "PR_SET_CHILD_SUBREAPER"
+    );
+    let prefix = unique_prefix("orphan");
+    let (dir, pipeline) = loadgen_pipeline(&prefix);
+    let mut launcher = launch(&pipeline, &prefix, &[]);
+    let [link, controller] = ready_roles(&prefix);
+    let orphans = Orphans(vec![link, controller], prefix.clone());
+    // A frozen role cannot act on a SIGTERM; only a SIGKILL ends it.
+    signal(controller as u32, libc::SIGSTOP);
+    signal(launcher.pid(), libc::SIGKILL);
+    let _ = launcher.child.wait();
+    let gone = wait_for(Duration::from_secs(2), || {
+        // Reaped by us: each exited (a process that is stopped is not reapable).
+        let left: Vec<u64> = orphans.0.iter().copied().filter(|&p| !reaped(p)).collect();
+        left.is_empty().then_some(())
+    });
+    assert!(
+        gone.is_some(),
+        "roles outlived their SIGKILLed supervisor: {:?}",
+        orphans
+            .0
+            .iter()
+            .filter(|&&p| process_exists(p as u32))
+            .collect::<Vec<_>>()
+    );
+    // Nothing holds the prefix any more: its files can all be removed.
+    drop(orphans);
+    let left = leftover_files(&prefix);
+    assert!(left.is_empty(), "{left:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn sighup_and_sigquit_stop_the_pipeline_cleanly() {
+    for sig in [libc::SIGHUP, libc::SIGQUIT] {
+        let prefix = unique_prefix("hangup");
+        let (dir, pipeline) = loadgen_pipeline(&prefix);
+        let mut launcher = launch(&pipeline, &prefix, &[]);
+        let pids = ready_roles(&prefix);
+        signal(launcher.pid(), sig);
+        let status = wait_for(Duration::from_secs(15), || {
+            launcher.child.try_wait().ok().flatten()
+        })
+        .unwrap_or_else(|| panic!("srs up ignored signal {sig}"));
+        assert!(status.success(), "signal {sig}: srs up ended with {status}");
+        for pid in pids {
+            assert!(
+                !process_exists(pid as u32),
+                "signal {sig}: role {pid} survived"
+            );
+        }
+        let left = leftover_files(&prefix);
+        assert!(left.is_empty(), "signal {sig}: left {left:?}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -82,7 +82,7 @@ fn supervisor_swaps_restarts_and_holds_the_safe_state() {
         .join("../deploy/pipelines/sim.toml")
         .canonicalize()
         .unwrap();
-    let mut launcher = launch(&pipeline, &prefix, &[]);
+    let launcher = launch(&pipeline, &prefix, &[]);
     let ilc = wait_ready(&prefix, "controller", "ilc", 0);
     wait_ready(&prefix, "sensing", "srs-sensing", 0);
     let p = ps(&prefix);
@@ -165,9 +165,143 @@ fn supervisor_swaps_restarts_and_holds_the_safe_state() {
     wait_ready(&prefix, "controller", "ilc", victim);
     assert!(ps(&prefix)["safe_state"].is_null());
 
+    stop_cleanly(launcher, &prefix);
+}
+
+/// Ctrl-C: the supervisor stops with success and leaves nothing of the prefix.
+fn stop_cleanly(mut launcher: Proc, prefix: &str) {
     let status = launcher
         .interrupt_and_wait(Duration::from_secs(15))
         .expect("launcher did not stop");
-    assert!(status.success());
-    assert!(leftover_files(&prefix).is_empty());
+    assert!(status.success(), "{status}");
+    let left = leftover_files(prefix);
+    assert!(left.is_empty(), "{left:?}");
+}
+
+/// A private copy of srs-loadgen (a role binary a test may delete or make non-executable, as a
+/// redeploy would) in `dir`.
+fn copy_of_loadgen(dir: &Path) -> std::path::PathBuf {
+    let copy = dir.join("srs-loadgen-copy");
+    std::fs::copy(bin("srs-loadgen"), &copy).expect("copying srs-loadgen");
+    copy
+}
+
+fn set_mode(path: &Path, mode: u32) {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode)).expect("chmod");
+}
+
+/// Waits until `srs ps` shows `name` given up and the pipeline in the safe state.
+fn wait_given_up(prefix: &str, name: &str) -> serde_json::Value {
+    wait_for(Duration::from_secs(20), || {
+        let p = try_ps(prefix)?;
+        (role(&p, name)["state"] == "failed" && !p["safe_state"].is_null()).then_some(p)
+    })
+    .unwrap_or_else(|| panic!("{name} was never given up: {:?}", try_ps(prefix)))
+}
+
+#[test]
+fn a_binary_gone_at_restart_is_a_failed_restart_not_a_dead_pipeline() {
+    let prefix = unique_prefix("redeploy");
+    let dir = std::env::temp_dir().join(&prefix);
+    std::fs::create_dir_all(&dir).unwrap();
+    let copy = copy_of_loadgen(&dir);
+    let pipeline = write_loadgen_pipeline(
+        &dir,
+        "redeploy",
+        &format!(
+            "{}\n[supervision]\nmax_restarts = 2\nwithin_s = 60",
+            echo_role("controller", &copy.display().to_string())
+        ),
+    );
+    let mut launcher = launch(&pipeline, &prefix, &[]);
+    let link = wait_ready(&prefix, "link", "loadgen", 0);
+    let mut victim = wait_ready(&prefix, "controller", "echo", 0)["pid"]
+        .as_u64()
+        .unwrap();
+
+    // Deleted mid-redeploy, then chmod -x: each time the restarts fail, are counted and backed
+    // off, the role is given up (safe state) with the path and the OS error, and the supervisor
+    // and the link run on; once the binary is back, `srs start` brings the role back.
+    for (break_it, os_error) in [
+        (
+            Box::new(|| std::fs::remove_file(&copy).unwrap()) as Box<dyn Fn()>,
+            "No such file or directory",
+        ),
+        (Box::new(|| set_mode(&copy, 0o644)), "Permission denied"),
+    ] {
+        break_it();
+        signal(victim as u32, libc::SIGKILL);
+        let p = wait_given_up(&prefix, "controller");
+        let c = role(&p, "controller");
+        let reason = c["reason"].as_str().unwrap_or_default();
+        assert!(
+            reason.contains("given up after 3 restarts") && reason.contains("limit 2 within 60 s"),
+            "{p}"
+        );
+        let last = c["last_exit"].as_str().unwrap_or_default();
+        assert!(
+            last.contains(&copy.display().to_string()) && last.contains(os_error),
+            "the failed start does not name the binary and the OS error: {p}"
+        );
+        assert!(
+            p["safe_state"]
+                .as_str()
+                .is_some_and(|s| s.starts_with("role controller given up after 3 restarts")),
+            "{p}"
+        );
+        assert_eq!(
+            role(&p, "link")["pid"],
+            link["pid"],
+            "the link was stopped: {p}"
+        );
+        assert_eq!(role(&p, "link")["state"], "ready", "{p}");
+        assert!(
+            launcher.child.try_wait().unwrap().is_none(),
+            "the supervisor exited"
+        );
+
+        std::fs::copy(bin("srs-loadgen"), &copy).unwrap();
+        set_mode(&copy, 0o755);
+        let said = srs_ok(&prefix, &["start", "controller"]);
+        assert!(said.contains("starting echo"), "{said}");
+        victim = wait_ready(&prefix, "controller", "echo", victim)["pid"]
+            .as_u64()
+            .unwrap();
+        assert!(ps(&prefix)["safe_state"].is_null());
+    }
+
+    stop_cleanly(launcher, &prefix);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_role_that_cannot_start_at_all_is_given_up_alone() {
+    let prefix = unique_prefix("nostart");
+    let dir = std::env::temp_dir().join(&prefix);
+    std::fs::create_dir_all(&dir).unwrap();
+    let copy = copy_of_loadgen(&dir);
+    // There, so the pipeline loads, but not executable: the very first start fails.
+    set_mode(&copy, 0o644);
+    // No controller: nothing else is held by the safe state.
+    let tracker = echo_role("tracker", &copy.display().to_string());
+    let pipeline = write_loadgen_pipeline(
+        &dir,
+        "nostart",
+        &format!("{tracker}\n[supervision]\nmax_restarts = 1"),
+    );
+    let mut launcher = launch(&pipeline, &prefix, &[]);
+    let p = wait_given_up(&prefix, "tracker");
+    let last = role(&p, "tracker")["last_exit"]
+        .as_str()
+        .unwrap_or_default()
+        .to_owned();
+    assert!(last.contains("Permission denied (os error 13)"), "{p}");
+    wait_ready(&prefix, "link", "loadgen", 0);
+    assert!(
+        launcher.child.try_wait().unwrap().is_none(),
+        "the supervisor exited"
+    );
+    stop_cleanly(launcher, &prefix);
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -245,15 +245,6 @@ binary = "srs-sim"
 args = ["--scenario", "{d}/scenarios/fig10a.toml", "--speed", "4"]
 "#;
 
-/// Writes `dir/<name>.toml`, a pipeline of `roles` (`[[role]]` tables in which `{d}` stands for
-/// the deploy directory), and returns its path.
-fn write_pipeline(dir: &std::path::Path, name: &str, roles: &str) -> std::path::PathBuf {
-    let pipeline = dir.join(format!("{name}.toml"));
-    let roles = roles.replace("{d}", &deploy_dir().display().to_string());
-    std::fs::write(&pipeline, format!("name = \"{name}\"\n{roles}")).unwrap();
-    pipeline
-}
-
 #[test]
 fn tracker_and_planner_resume_the_navigation() {
     let guard = PrefixGuard::new("warm_nav");

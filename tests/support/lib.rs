@@ -200,11 +200,43 @@ depends_on = ["sensing"]
     )
 }
 
-/// Writes `dir/<name>.toml`: a pipeline called `name` with these roles.
-fn write_pipeline(dir: &Path, name: &str, roles: &str) -> PathBuf {
+/// Writes `dir/<name>.toml`: a pipeline called `name` with these roles (and settings).
+pub fn write_pipeline(dir: &Path, name: &str, roles: &str) -> PathBuf {
     let pipeline = dir.join(format!("{name}.toml"));
     std::fs::write(&pipeline, format!("name = \"{name}\"\n{roles}")).expect("writing the pipeline");
     pipeline
+}
+
+/// Writes `dir/<name>.toml`: a pipeline whose link is an srs-loadgen source at 60 Hz, then
+/// `more` (further `[[role]]` tables, a `[supervision]`), and returns its path.
+pub fn write_loadgen_pipeline(dir: &Path, name: &str, more: &str) -> PathBuf {
+    write_pipeline(
+        dir,
+        name,
+        &format!(
+            r#"
+[[role]]
+name = "link"
+implementation = "loadgen"
+binary = "srs-loadgen"
+args = ["source", "--rate", "60"]
+{more}
+"#
+        ),
+    )
+}
+
+/// A `[[role]]` `name` that answers every telemetry sample (srs-loadgen echo, or the binary
+/// given), started after the link.
+pub fn echo_role(name: &str, binary: &str) -> String {
+    format!(
+        r#"[[role]]
+name = "{name}"
+implementation = "echo"
+binary = "{binary}"
+args = ["echo"]
+depends_on = ["link"]"#
+    )
 }
 
 /// The next message of a topic of a running pipeline, as JSON (`None` after 10 s without one).
@@ -323,28 +355,6 @@ pub fn ready_pids(prefix: &str) -> Option<Vec<u32>> {
                 .flatten()
         })
         .collect()
-}
-
-/// Writes `dir/<name>.toml`: a light two-role pipeline (srs-loadgen as the link at 60 Hz and as
-/// an echoing controller), and returns its path.
-pub fn write_loadgen_pipeline(dir: &Path, name: &str) -> PathBuf {
-    write_pipeline(
-        dir,
-        name,
-        r#"
-[[role]]
-name = "link"
-implementation = "loadgen"
-binary = "srs-loadgen"
-args = ["source", "--rate", "60"]
-[[role]]
-name = "controller"
-implementation = "echo"
-binary = "srs-loadgen"
-args = ["echo"]
-depends_on = ["link"]
-"#,
-    )
 }
 
 /// Polls `f` until it returns `Some` or the timeout passes.

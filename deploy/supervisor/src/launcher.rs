@@ -2,10 +2,12 @@
 //! the role's first ready heartbeat, forwards child logs with the role name, reaps and restarts
 //! children that exit (policy, backoff, intensity limit → safe state), kills a ready role whose
 //! heartbeat falls silent, serves `srs ps|restart|stop|start|swap` over iceoryx2
-//! request-response, and on SIGINT/SIGTERM stops the roles in reverse order and removes what
-//! they left in shared memory (DESIGN §7).
+//! request-response, and on SIGINT/SIGTERM/SIGHUP/SIGQUIT stops the roles in reverse order and
+//! removes what they left in shared memory (DESIGN §7). A role that cannot be started (its
+//! binary gone or not executable mid-redeploy) is a failed restart like a crash: it never takes
+//! the supervisor or the other roles down.
 
-use crate::pipeline::{Intensity, Pipeline, RoleSpec};
+use crate::pipeline::{Intensity, Pipeline, RoleSpec, restart_delay};
 use anyhow::{Context, Result, anyhow};
 use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::port::server::Server;
@@ -22,14 +24,9 @@ use std::io::{BufRead, BufReader, Read};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
-
-/// The first restart after a healthy run is immediate; each further one waits twice as long
-/// (from this step), up to the cap.
-const BACKOFF_STEP: Duration = Duration::from_millis(50);
-const BACKOFF_MAX: Duration = Duration::from_secs(5);
-/// A role that ran this long without exiting starts its next restart from the minimum backoff.
-const HEALTHY_AFTER: Duration = Duration::from_secs(5);
 
 #[derive(Debug, Clone)]
 pub struct LauncherOptions {
@@ -91,6 +88,8 @@ struct Running {
     implementation: String,
     started: Instant,
     ready: bool,
+    /// When its first ready heartbeat came (how long it was ready decides the backoff).
+    ready_at: Option<Instant>,
     last_heartbeat: Instant,
     state: Option<RoleState>,
     errors: u64,
@@ -148,6 +147,8 @@ struct RoleRun {
     /// When the last process exited (for the restart time), and that time once measured.
     exited_at: Option<Instant>,
     last_restart_ms: Option<f64>,
+    /// How the last process ended, or why it could not be started (`srs ps`).
+    last_exit: Option<String>,
 }
 
 /// A swap waiting for its new implementation to become ready.
@@ -195,6 +196,7 @@ impl Launcher {
                     intensity: Intensity::default(),
                     exited_at: None,
                     last_restart_ms: None,
+                    last_exit: None,
                 })
             })
             .collect::<Result<Vec<_>>>()?;
@@ -239,6 +241,7 @@ impl Launcher {
         shell.set_tick(Duration::from_millis(20));
         let mut heartbeats = shell.subscriber::<Heartbeat>()?;
         let control = control_server(&shell)?;
+        let hangup = stop_signals(&mut shell)?;
         tracing::info!(pipeline = %self.pipeline.name, prefix = %own.prefix,
             roles = self.roles.len(), "starting pipeline");
         // Index into `order` of the next role to start for the first time.
@@ -248,6 +251,10 @@ impl Launcher {
         let mut swaps: Vec<PendingSwap> = Vec::new();
         let result = shell.run(|ctx| {
             if stop.requested() {
+                return Ok(Flow::Stop);
+            }
+            if let Some((name, _)) = hangup.iter().find(|(_, f)| f.load(Ordering::Relaxed)) {
+                tracing::info!(signal = name, "stopping the pipeline");
                 return Ok(Flow::Stop);
             }
             while let Some(hb) = heartbeats.recv()? {
@@ -272,7 +279,7 @@ impl Launcher {
                 if role.running.is_some() || role.finished || role.hold.is_some() {
                     next_first += 1;
                 } else if deps_ready {
-                    self.start(i)?;
+                    self.start(i, ctx);
                     next_first += 1;
                 }
             }
@@ -280,7 +287,7 @@ impl Launcher {
             for i in 0..self.roles.len() {
                 let due = self.roles[i].start_at.is_some_and(|t| now >= t);
                 if due {
-                    self.start(i)?;
+                    self.start(i, ctx);
                 }
             }
             self.check_timeouts();
@@ -324,6 +331,7 @@ impl Launcher {
         run.heartbeat(hb, now);
         if !run.ready && hb.state() == Some(RoleState::Ready) {
             run.ready = true;
+            run.ready_at = Some(now);
             let since_exit = role.exited_at.take().map(|t| now.duration_since(t));
             if let Some(d) = since_exit {
                 role.last_restart_ms = Some(d.as_secs_f64() * 1e3);
@@ -360,19 +368,31 @@ impl Launcher {
         if let Some(cfg) = &spec.config {
             cmd.arg("--config").arg(self.pipeline.base_dir.join(cfg));
         }
+        let launcher = std::process::id() as libc::pid_t;
         // SAFETY: only async-signal-safe calls between fork and exec.
         unsafe {
-            cmd.pre_exec(|| {
+            cmd.pre_exec(move || {
                 // Own process group: a Ctrl-C in the terminal reaches only the launcher, which
-                // then stops the roles in order. Parent death: never orphan a role.
+                // then stops the roles in order.
                 libc::setpgid(0, 0);
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                // Never orphan a role: SIGKILL, because a SIGSTOPped role never acts on a
+                // SIGTERM and would hold its node for ever. The kernel sends it when the
+                // *thread* that forked exits: `srs up` forks from its main thread, `srs
+                // navigate`/`chaos`/`loadtest` from the launcher thread, which lives until the
+                // pipeline has stopped, so neither fires early.
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                // The launcher died between fork and prctl: nobody would signal us.
+                if libc::getppid() != launcher {
+                    libc::_exit(1);
+                }
                 Ok(())
             });
         }
         let mut child = cmd
             .spawn()
-            .with_context(|| format!("starting role {name} ({})", binary.display()))?;
+            .with_context(|| format!("starting role {name}: {}", binary.display()))?;
         let pid = child.id();
         forward(name, child.stdout.take());
         forward(name, child.stderr.take());
@@ -385,6 +405,7 @@ impl Launcher {
             implementation: spec.implementation().to_owned(),
             started: now,
             ready: false,
+            ready_at: None,
             last_heartbeat: now,
             state: None,
             errors: 0,
@@ -395,12 +416,72 @@ impl Launcher {
         })
     }
 
-    fn start(&mut self, i: usize) -> Result<()> {
+    /// Starts role `i`, resolving its binary again (a redeploy may have moved it). A start that
+    /// fails is a failed restart: counted, backed off, and past the intensity limit the role
+    /// is given up; nothing else stops.
+    fn start(&mut self, i: usize, ctx: &mut Ctx<'_>) {
         self.roles[i].start_at = None;
         let role = &self.roles[i];
-        let run = self.spawn(&role.spec.name, &role.spec, &role.binary)?;
-        self.roles[i].running = Some(run);
-        Ok(())
+        let started = resolve_binary(&role.spec, &self.pipeline.base_dir, &self.options.bin_dirs)
+            .and_then(|binary| {
+                let run = self.spawn(&role.spec.name, &role.spec, &binary)?;
+                Ok((binary, run))
+            });
+        match started {
+            Ok((binary, run)) => {
+                let role = &mut self.roles[i];
+                role.binary = binary;
+                role.running = Some(run);
+            }
+            Err(e) => {
+                let why = format!("{e:#}");
+                tracing::error!(role = %role.spec.name, error = %why, "role could not be started");
+                self.restart_or_give_up(i, why, None, ctx);
+            }
+        }
+    }
+
+    /// Role `i` exited (`why`) after being ready for `ready_for`, or could not be started:
+    /// schedules its restart with backoff, or gives it up past the intensity limit.
+    fn restart_or_give_up(
+        &mut self,
+        i: usize,
+        why: String,
+        ready_for: Option<Duration>,
+        ctx: &mut Ctx<'_>,
+    ) {
+        let sup = &self.pipeline.supervision;
+        let t = self.epoch.elapsed().as_secs_f64();
+        let role = &mut self.roles[i];
+        role.last_exit = Some(why.clone());
+        if role.intensity.exceeded(t, sup.max_restarts, sup.within_s) {
+            let (n, span) = role.intensity.window();
+            let reason = format!(
+                "role {} given up after {n} restarts in {span:.1} s (limit {} within {} s)",
+                role.spec.name, sup.max_restarts, sup.within_s
+            );
+            tracing::error!(role = %role.spec.name, last_exit = %why, "{reason}");
+            if self.first_safe.is_none() {
+                self.first_safe = Some(SafeState {
+                    role: role.spec.name.clone(),
+                    restarts: n,
+                    within_s: span,
+                    at_s: t,
+                    message: reason.clone(),
+                });
+            }
+            role.hold = Some(Hold::Failed(reason.clone()));
+            self.enter_safe_state(&reason, ctx);
+            return;
+        }
+        let healthy = Duration::from_secs_f64(sup.healthy_after_s);
+        let (delay, next) = restart_delay(role.backoff, ready_for, healthy);
+        role.backoff = next;
+        role.restarts += 1;
+        role.start_at = Some(Instant::now() + delay);
+        tracing::warn!(role = %role.spec.name, why = %why,
+            ready_s = ready_for.map(|d| d.as_secs_f64()), restart_in_ms = delay.as_millis() as u64,
+            restarts = role.restarts, "restarting role");
     }
 
     /// Reaps exited children (waitpid: a zombie keeps its node lock and never looks dead),
@@ -408,9 +489,7 @@ impl Launcher {
     /// restarted more often than the intensity limit allows is given up: safe state.
     fn reap_and_schedule(&mut self, ctx: &mut Ctx<'_>) {
         let mut any_exited = false;
-        let sup = self.pipeline.supervision.clone();
-        let t = self.epoch.elapsed().as_secs_f64();
-        let mut give_up = Vec::new();
+        let mut crashed = Vec::new();
         for (i, role) in self.roles.iter_mut().enumerate() {
             if let Some((_, _, run)) = role.incoming.as_mut()
                 && let Ok(Some(status)) = run.child.try_wait()
@@ -432,9 +511,11 @@ impl Launcher {
                 }
             };
             any_exited = true;
+            let now = Instant::now();
             let uptime = run.started.elapsed();
+            let ready_for = run.ready_at.map(|t| now.duration_since(t));
             role.running = None;
-            role.exited_at = Some(Instant::now());
+            role.exited_at = Some(now);
             if std::mem::take(&mut role.manual_exit) {
                 if role.hold.is_some() {
                     // A start after a stop is no restart to time.
@@ -448,45 +529,20 @@ impl Launcher {
                 }
                 continue;
             }
-            if uptime >= HEALTHY_AFTER {
-                role.backoff = Duration::ZERO;
-            }
-            let success = status.success();
-            if !role.spec.restart.restarts(success) {
+            let why = describe(status);
+            if !role.spec.restart.restarts(status.success()) {
                 role.finished = true;
-                tracing::warn!(role = %role.spec.name, status = %describe(status),
+                tracing::warn!(role = %role.spec.name, status = %why,
                     policy = ?role.spec.restart, "role exited; not restarted");
+                role.last_exit = Some(why);
                 continue;
             }
-            if role.intensity.exceeded(t, sup.max_restarts, sup.within_s) {
-                give_up.push(i);
-                continue;
-            }
-            role.restarts += 1;
-            role.start_at = Some(Instant::now() + role.backoff);
-            tracing::warn!(role = %role.spec.name, status = %describe(status),
-                uptime_s = uptime.as_secs_f64(), restart_in_ms = role.backoff.as_millis() as u64,
-                restarts = role.restarts, "role exited; restarting");
-            role.backoff = (role.backoff * 2).clamp(BACKOFF_STEP, BACKOFF_MAX);
+            tracing::warn!(role = %role.spec.name, status = %why,
+                uptime_s = uptime.as_secs_f64(), "role exited");
+            crashed.push((i, why, ready_for));
         }
-        for i in give_up {
-            let role = &self.roles[i];
-            let (n, span) = role.intensity.window();
-            let reason = format!(
-                "role {} given up after {n} restarts in {span:.1} s (limit {} within {} s)",
-                role.spec.name, sup.max_restarts, sup.within_s
-            );
-            if self.first_safe.is_none() {
-                self.first_safe = Some(SafeState {
-                    role: role.spec.name.clone(),
-                    restarts: n,
-                    within_s: span,
-                    at_s: t,
-                    message: reason.clone(),
-                });
-            }
-            self.roles[i].hold = Some(Hold::Failed(reason.clone()));
-            self.enter_safe_state(&reason, ctx);
+        for (i, why, ready_for) in crashed {
+            self.restart_or_give_up(i, why, ready_for, ctx);
         }
         let before = self.retiring.len();
         self.retiring
@@ -700,6 +756,7 @@ impl Launcher {
                 role.hold = None;
                 role.finished = false;
                 role.intensity.clear();
+                role.backoff = Duration::ZERO;
                 role.start_at = Some(Instant::now());
                 let text = format!("{name}: starting {}", role.spec.implementation());
                 // The safe state ends once nothing is held by it or given up.
@@ -771,6 +828,13 @@ impl Launcher {
                     "errors": run.map(|x| x.errors),
                     "last_error": run.map(|x| x.last_error.clone()),
                     "swapping_to": r.incoming.as_ref().map(|(s, _, _)| s.implementation()),
+                    // Why it is not running: given up (the limit), and how it last ended or
+                    // why it could not be started (binary path and OS error).
+                    "reason": match &r.hold {
+                        Some(Hold::Failed(why)) => Some(why.as_str()),
+                        _ => None,
+                    },
+                    "last_exit": r.last_exit,
                 })
             })
             .collect();
@@ -850,6 +914,16 @@ fn control_server(
         .context("creating the control server")
 }
 
+/// Flags for the signals that stop the pipeline besides SIGINT/SIGTERM (which end the shell's
+/// loop itself): SIGHUP (the terminal closed; its default would kill the launcher without its
+/// cleanup) and SIGQUIT (which iceoryx2 would otherwise swallow).
+fn stop_signals(shell: &mut Shell) -> Result<Vec<(&'static str, Arc<AtomicBool>)>> {
+    [("SIGHUP", libc::SIGHUP), ("SIGQUIT", libc::SIGQUIT)]
+        .into_iter()
+        .map(|(name, sig)| Ok((name, shell.signal_flag(sig)?)))
+        .collect()
+}
+
 fn describe(s: ExitStatus) -> String {
     match (s.code(), s.signal()) {
         (Some(c), _) => format!("exit code {c}"),
@@ -879,14 +953,14 @@ fn resolve_binary(spec: &RoleSpec, base_dir: &Path, bin_dirs: &[PathBuf]) -> Res
         } else {
             base_dir.join(b)
         };
-        return if p.is_file() {
-            Ok(p)
-        } else {
-            Err(anyhow!(
-                "role {:?}: binary {} does not exist",
+        return match std::fs::metadata(&p) {
+            Ok(m) if m.is_file() => Ok(p),
+            Ok(_) => Err(anyhow!(
+                "role {:?}: binary {} is not a file",
                 spec.name,
                 p.display()
-            ))
+            )),
+            Err(e) => Err(anyhow!("role {:?}: binary {}: {e}", spec.name, p.display())),
         };
     }
     let path_dirs = std::env::var_os("PATH")
