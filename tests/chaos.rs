@@ -21,7 +21,7 @@ fn fig10a_survives_every_role_being_killed() {
                 "--speed",
                 "4",
                 "--interval",
-                "1.0",
+                "0.5",
                 "--out",
             ])
             .arg(&out),
@@ -36,6 +36,8 @@ fn fig10a_survives_every_role_being_killed() {
     );
     let text = std::fs::read_to_string(out.join("chaos.json")).expect("chaos.json");
     let c: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(c["exit_code"], 0, "{c}");
+    assert!(c["safe_state"].is_null(), "{c}");
     assert_eq!(c["reached"], true, "{c}");
     assert_eq!(c["collision_samples"], 0, "{c}");
     assert_eq!(c["all_faults_healed"], true, "{c}");
@@ -64,4 +66,38 @@ fn fig10a_survives_every_role_being_killed() {
     let left = leftovers(prefix);
     assert!(left.is_empty(), "files left behind: {left:?}");
     let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_fault_plan_that_cannot_fit_the_run_is_refused_up_front() {
+    let out = std::env::temp_dir().join(unique_prefix("chaos_refused"));
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    // 51 faults need about 53 s of path following; fig10a's 29 s path takes 7 s at 4×.
+    let result = run(
+        Command::new(bin("srs"))
+            .current_dir(&root)
+            .args([
+                "chaos",
+                "deploy/scenarios/fig10a.toml",
+                "--speed",
+                "4",
+                "--rounds",
+                "10",
+                "--interval",
+                "1",
+                "--out",
+            ])
+            .arg(&out),
+        Duration::from_secs(60),
+    );
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("the fault plan does not fit the run: 51 faults")
+            && stderr.contains("need about 53.0 s of path following")
+            && stderr.contains("7.3 s at --speed 4")
+            && stderr.contains("Use --speed 0.54 or slower"),
+        "{stderr}"
+    );
+    assert!(!out.exists(), "a refused plan started a run");
 }

@@ -17,7 +17,7 @@ use srs_msgs::{
 use srs_planner::geometry::Footprint;
 use srs_runtime::{ClockMode, CommonArgs, Flow, Shell, WaitMode};
 use srs_scenario::Scenario;
-use srs_supervisor::{Launcher, LauncherOptions, Pipeline, StopHandle};
+use srs_supervisor::{Launcher, LauncherOptions, Pipeline, StopHandle, Supervision};
 use std::fmt::Write as _;
 use std::path::{Path as FsPath, PathBuf};
 use std::time::{Duration, Instant};
@@ -44,6 +44,9 @@ pub struct NavArgs {
     /// Box sides from a table written by `srs calibrate` (×1.5, the paper's safety factor).
     #[arg(long)]
     pub calibration: Option<PathBuf>,
+    /// Replaces the pipeline's `[supervision]` (`srs chaos` sets the limits its plan needs).
+    #[arg(skip)]
+    pub supervision: Option<Supervision>,
 }
 
 /// What one navigation run measured.
@@ -155,6 +158,13 @@ pub fn out_dir(a: &NavArgs) -> Result<PathBuf> {
         .unwrap_or_else(|| PathBuf::from(format!("out/navigate-{}", sc.name))))
 }
 
+/// The pipeline file of a run.
+pub fn pipeline_path(a: &NavArgs) -> PathBuf {
+    a.pipeline
+        .clone()
+        .unwrap_or_else(|| crate::repo_file("deploy/pipelines/navigate.toml"))
+}
+
 /// One navigation run, with a chaos monkey sending faults while the path is followed.
 pub fn run_with(a: &NavArgs, monkey: Option<&mut Monkey>) -> Result<Summary> {
     let sc = Scenario::load(&a.scenario)
@@ -176,11 +186,10 @@ pub fn run_with(a: &NavArgs, monkey: Option<&mut Monkey>) -> Result<Summary> {
         let _ = writeln!(tcfg, "phi_rate_limit = {r}");
     }
     crate::outfile::write(&tracker_cfg, tcfg)?;
-    let pipeline_path = a
-        .pipeline
-        .clone()
-        .unwrap_or_else(|| crate::repo_file("deploy/pipelines/navigate.toml"));
-    let pipeline = Pipeline::load(&pipeline_path)?;
+    let mut pipeline = Pipeline::load(&pipeline_path(a))?;
+    if let Some(s) = &a.supervision {
+        pipeline.supervision = s.clone();
+    }
     let prefix = format!("nav_{}_", std::process::id());
     let common = CommonArgs {
         prefix: prefix.clone(),
