@@ -62,6 +62,9 @@ pub struct Fault {
     /// Signal → the role's first message again (its output topic; the heartbeat for a role
     /// that publishes only on request), ms.
     pub back_ms: Option<f64>,
+    /// When the signal was sent, CLOCK_MONOTONIC s: the stamps of a real-time run's messages
+    /// (state.csv, body.csv), to find what a fault did to the snake.
+    pub monotonic_s: f64,
     #[serde(skip)]
     at: Instant,
 }
@@ -168,6 +171,7 @@ impl Monkey {
             new_pid: None,
             ready_ms: None,
             back_ms: None,
+            monotonic_s: srs_runtime::now_ns() as f64 * 1e-9,
             at: now,
         });
         self.next += 1;
