@@ -233,3 +233,58 @@ fn sighup_and_sigquit_stop_the_pipeline_cleanly() {
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
+
+/// `srs ps --json` of a running pipeline, if the supervisor answers.
+fn ps_role(prefix: &str, name: &str) -> Option<serde_json::Value> {
+    let out = run(&mut srs(prefix, &["ps", "--json"]), Duration::from_secs(30));
+    let ps: serde_json::Value = serde_json::from_slice(&out.stdout).ok()?;
+    ps["roles"]
+        .as_array()?
+        .iter()
+        .find(|r| r["role"] == name)
+        .cloned()
+}
+
+#[test]
+fn a_role_killed_after_a_healthy_run_restarts_at_once_every_time() {
+    let prefix = unique_prefix("backoff");
+    let (dir, pipeline) = loadgen_pipeline(&prefix);
+    let log = dir.join("pipeline.log");
+    let mut launcher = launch_logged(&pipeline, &prefix, &[], &log);
+    let mut victim = 0;
+    // Three kills, each once the controller has been up 1.2 s (ready for over the 1 s that
+    // makes a run healthy) and well within the 5 s after which the old backoff reset.
+    for _ in 0..3 {
+        victim = wait_for(Duration::from_secs(20), || {
+            let r = ps_role(&prefix, "controller")?;
+            let pid = r["pid"].as_u64().filter(|&p| p != victim)?;
+            (r["state"] == "ready" && r["uptime_s"].as_f64()? >= 1.2).then_some(pid)
+        })
+        .expect("the controller did not come (back) up");
+        signal(victim as u32, libc::SIGKILL);
+    }
+    wait_for(Duration::from_secs(20), || {
+        let r = ps_role(&prefix, "controller")?;
+        (r["state"] == "ready" && r["pid"].as_u64()? != victim).then_some(())
+    })
+    .expect("the controller did not come back after the third kill");
+    let status = launcher
+        .interrupt_and_wait(Duration::from_secs(15))
+        .expect("launcher did not stop");
+    assert!(status.success(), "{status}");
+    // The supervisor logs each restart's delay: a crash after a healthy run is no crash loop.
+    let text = std::fs::read_to_string(&log).unwrap();
+    let delays: Vec<f64> = text
+        .lines()
+        .filter(|l| l.contains("role=controller") && l.contains("restart_in_ms="))
+        .filter_map(|l| field(l, "restart_in_ms"))
+        .collect();
+    assert_eq!(
+        delays,
+        [0.0, 0.0, 0.0],
+        "restart delays in ms (log {})",
+        log.display()
+    );
+    assert!(leftover_files(&prefix).is_empty());
+    let _ = std::fs::remove_dir_all(&dir);
+}

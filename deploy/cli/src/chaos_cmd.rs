@@ -424,6 +424,13 @@ fn verdict(
 }
 
 pub fn run(a: &ChaosArgs) -> Result<()> {
+    // The supervisor's errors (a role given up, a start that failed, a silent role killed) say
+    // why a run went wrong; its per-restart notes are left to RUST_LOG. Roles inherit this.
+    if std::env::var_os("RUST_LOG").is_none() {
+        // SAFETY: no other thread exists yet (the pipeline starts below).
+        unsafe { std::env::set_var("RUST_LOG", "warn,srs_supervisor=error") };
+    }
+    srs_runtime::init_tracing(srs_runtime::LogFormat::Text);
     if !(a.interval.is_finite() && a.interval >= MIN_INTERVAL_S) {
         bail!(
             "--interval {}: must be at least {MIN_INTERVAL_S} s",
