@@ -396,9 +396,12 @@ fn verdict(
         failed.push((
             EXIT_GOAL_MISSED,
             format!(
-                "the goal was {} (tracker {}), {} samples with a collision",
+                "the goal was {} (tracker {}, final position error {:.3} m, heading error \
+                 {:+.3} rad: tolerances in the summary above), {} samples with a collision",
                 if summary.reached { "reached" } else { "missed" },
                 summary.tracker_status,
+                summary.final_position_error_m,
+                summary.final_heading_error_rad,
                 summary.collision_samples
             ),
         ));
