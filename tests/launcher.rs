@@ -188,19 +188,16 @@ fn roles_die_with_a_killed_supervisor_even_when_stopped() {
     signal(controller as u32, libc::SIGSTOP);
     signal(launcher.pid(), libc::SIGKILL);
     let _ = launcher.child.wait();
+    // Reaped by us: each exited (a process that is stopped is not reapable). A pid is reaped
+    // once; after that it is no child of ours any more.
+    let mut left = orphans.0.clone();
     let gone = wait_for(Duration::from_secs(2), || {
-        // Reaped by us: each exited (a process that is stopped is not reapable).
-        let left: Vec<u64> = orphans.0.iter().copied().filter(|&p| !reaped(p)).collect();
+        left.retain(|&p| !reaped(p));
         left.is_empty().then_some(())
     });
     assert!(
         gone.is_some(),
-        "roles outlived their SIGKILLed supervisor: {:?}",
-        orphans
-            .0
-            .iter()
-            .filter(|&&p| process_exists(p as u32))
-            .collect::<Vec<_>>()
+        "roles outlived their SIGKILLed supervisor: {left:?}"
     );
     // Nothing holds the prefix any more: its files can all be removed.
     drop(orphans);
