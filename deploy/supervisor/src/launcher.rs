@@ -471,6 +471,8 @@ impl Launcher {
                 });
             }
             role.hold = Some(Hold::Failed(reason.clone()));
+            // A later `srs start` is no restart to time.
+            role.exited_at = None;
             self.enter_safe_state(&reason, ctx);
             return;
         }
