@@ -28,6 +28,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+/// How often the loop looks for exited roles. SIGCHLD wakes it only when the signal lands on
+/// its thread (not so in `srs navigate`, whose launcher runs beside the watcher), so this
+/// bounds the time from a crash to its restart; a pass costs a few µs per role.
+const TICK: Duration = Duration::from_millis(5);
+
 #[derive(Debug, Clone)]
 pub struct LauncherOptions {
     /// Prefix, snake, wait mode and log format every role is started with.
@@ -238,7 +243,7 @@ impl Launcher {
                 "removed what an earlier run of this prefix left");
         }
         let mut shell = Shell::new("supervisor", "launcher", &own)?;
-        shell.set_tick(Duration::from_millis(20));
+        shell.set_tick(TICK);
         let mut heartbeats = shell.subscriber::<Heartbeat>()?;
         let control = control_server(&shell)?;
         let hangup = stop_signals(&mut shell)?;
