@@ -116,7 +116,8 @@ fn a_bad_prefix_is_refused_before_any_file_is_touched() {
 fn an_unsafe_run_directory_is_refused() {
     let sb = Sandbox::new("unsafe");
     let prefix = unique_prefix("unsafe");
-    let pipeline = write_loadgen_pipeline(&sb.root, "unsafe", &echo_role("controller", "srs-loadgen"));
+    let pipeline =
+        write_loadgen_pipeline(&sb.root, "unsafe", &echo_role("controller", "srs-loadgen"));
     let base = sb.xdg.join("srs");
     let dir = base.join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();

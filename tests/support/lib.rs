@@ -200,9 +200,11 @@ depends_on = ["sensing"]
     )
 }
 
-/// Writes `dir/<name>.toml`: a pipeline called `name` with these roles (and settings).
+/// Writes `dir/<name>.toml`: a pipeline called `name` with these roles (and settings), in which
+/// `{d}` stands for the deploy directory.
 pub fn write_pipeline(dir: &Path, name: &str, roles: &str) -> PathBuf {
     let pipeline = dir.join(format!("{name}.toml"));
+    let roles = roles.replace("{d}", &deploy_dir().display().to_string());
     std::fs::write(&pipeline, format!("name = \"{name}\"\n{roles}")).expect("writing the pipeline");
     pipeline
 }
