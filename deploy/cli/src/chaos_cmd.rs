@@ -4,27 +4,19 @@
 //! collision; the table gives, per fault, the time from the signal to the role's first message
 //! again, and the longest gap between gait commands.
 //!
-//! A plan that cannot fit the run is refused before anything starts; the supervision limits
-//! are raised for the run when the plan needs it (and said so); the exit code tells what went
-//! wrong (docs/supervision.md).
+//! A plan that cannot fit the run is refused before anything starts (exit 2); the supervision
+//! limits are raised for the run when the plan needs it (and said so); the run exits with
+//! `srs`'s codes (docs/exit-codes.md), printing every check that failed (docs/supervision.md).
 
 use crate::navigate_cmd::{self, NavArgs};
-use anyhow::{Context, Result, bail};
+use crate::outcome::Outcome;
+use anyhow::{Context, Result};
 use clap::Args;
 use srs_msgs::{Heartbeat, RoleState};
 use srs_scenario::Scenario;
 use srs_supervisor::{Pipeline, Supervision};
 use std::collections::BTreeMap;
-use std::io::Write as _;
 use std::time::{Duration, Instant};
-
-/// Exit codes of `srs chaos` (docs/supervision.md); 1 is an error (bad input, a run that could
-/// not be made).
-pub const EXIT_REFUSED: i32 = 2;
-pub const EXIT_SAFE_STATE: i32 = 3;
-pub const EXIT_GOAL_MISSED: i32 = 4;
-pub const EXIT_FAULTS_UNHEALED: i32 = 5;
-pub const EXIT_GAPS_UNEXPLAINED: i32 = 6;
 
 /// What the up-front check assumes a SIGKILL takes to heal (restart and first message, s);
 /// measured well below this (see the chaos table), so a plan that passes has room.
@@ -37,7 +29,7 @@ pub struct ChaosArgs {
     #[command(flatten)]
     pub nav: NavArgs,
     /// Wall seconds between faults, once the tracker follows the path (at least 0.5).
-    #[arg(long, default_value_t = 3.0)]
+    #[arg(long, default_value_t = 3.0, value_parser = crate::outcome::positive, allow_negative_numbers = true)]
     pub interval: f64,
     /// Rounds over the roles (each round kills every role once).
     #[arg(long, default_value_t = 1)]
@@ -376,52 +368,36 @@ fn planned_time_s(a: &NavArgs) -> Result<f64> {
     Ok(plan.times.last().copied().unwrap_or(0.0))
 }
 
-/// What failed, each with its exit code, in the order of the codes.
-fn verdict(
-    summary: &navigate_cmd::Summary,
-    monkey: &Monkey,
-    accounted: bool,
-) -> Vec<(i32, String)> {
+/// Every check of the run that failed, the safe state first.
+fn verdict(summary: &navigate_cmd::Summary, monkey: &Monkey, accounted: bool) -> Vec<String> {
     let mut failed = Vec::new();
     if let Some(s) = &summary.safe_state {
-        failed.push((
-            EXIT_SAFE_STATE,
-            format!(
-                "safe state: {s} (at {:.1} s)",
-                summary.safe_state_at_s.unwrap_or(f64::NAN)
-            ),
+        failed.push(format!(
+            "safe state: {s} (at {:.1} s)",
+            summary.safe_state_at_s.unwrap_or(f64::NAN)
         ));
     }
     if !summary.reached || summary.collision_samples > 0 {
-        failed.push((
-            EXIT_GOAL_MISSED,
-            format!(
-                "the goal was {} (tracker {}, final position error {:.3} m, heading error \
+        failed.push(format!(
+            "the goal was {} (tracker {}, final position error {:.3} m, heading error \
                  {:+.3} rad: tolerances in the summary above), {} samples with a collision",
-                if summary.reached { "reached" } else { "missed" },
-                summary.tracker_status,
-                summary.final_position_error_m,
-                summary.final_heading_error_rad,
-                summary.collision_samples
-            ),
+            if summary.reached { "reached" } else { "missed" },
+            summary.tracker_status,
+            summary.final_position_error_m,
+            summary.final_heading_error_rad,
+            summary.collision_samples
         ));
     }
     let sent = monkey.faults.len();
     let healed = monkey.faults.iter().filter(|f| f.back_ms.is_some()).count();
     if !monkey.done() {
-        failed.push((
-            EXIT_FAULTS_UNHEALED,
-            format!(
-                "{sent} of {} planned faults sent, {healed} healed, before the run ended",
-                monkey.plan.len()
-            ),
+        failed.push(format!(
+            "{sent} of {} planned faults sent, {healed} healed, before the run ended",
+            monkey.plan.len()
         ));
     }
     if !accounted {
-        failed.push((
-            EXIT_GAPS_UNEXPLAINED,
-            "a topic had more or fewer publishers than its producer had restarts".into(),
-        ));
+        failed.push("a topic had more or fewer publishers than its producer had restarts".into());
     }
     failed
 }
@@ -435,21 +411,21 @@ pub fn run(a: &ChaosArgs) -> Result<()> {
     }
     srs_runtime::init_tracing(srs_runtime::LogFormat::Text);
     if !(a.interval.is_finite() && a.interval >= MIN_INTERVAL_S) {
-        bail!(
+        return Err(Outcome::usage(format!(
             "--interval {}: must be at least {MIN_INTERVAL_S} s",
             a.interval
-        );
+        ))
+        .into());
     }
     if !(a.nav.speed.is_finite() && a.nav.speed > 0.0 && a.nav.speed <= 50.0) {
-        bail!("--speed {}: must be in (0, 50]", a.nav.speed);
+        return Err(Outcome::usage(format!("--speed {}: must be in (0, 50]", a.nav.speed)).into());
     }
     let pipeline = Pipeline::load(&navigate_cmd::pipeline_path(&a.nav))?;
     let mut monkey = Monkey::new(a);
     let planned = planned_time_s(&a.nav)?;
     let base = a.nav.supervision.as_ref().unwrap_or(&pipeline.supervision);
     if let Err(why) = check_fits(a, &monkey.plan, planned, base) {
-        eprintln!("srs chaos: {why}");
-        std::process::exit(EXIT_REFUSED);
+        return Err(Outcome::usage(format!("srs chaos: {why}")).into());
     }
     let (supervision, note) = supervision_for(&monkey.plan, base);
     println!("{note}");
@@ -487,20 +463,22 @@ pub fn run(a: &ChaosArgs) -> Result<()> {
         );
     }
     let failed = verdict(&summary, &monkey, accounted);
-    let code = failed.first().map_or(0, |f| f.0);
+    let outcome = chaos_outcome(&summary, &failed);
+    let code = outcome.as_ref().map_or(0, |o| o.code as u8);
     println!();
     if failed.is_empty() {
         println!(
             "chaos: passed: goal reached, 0 collisions, every fault healed, every gap explained"
         );
     }
-    for (c, why) in &failed {
-        println!("chaos: FAILED (exit {c}): {why}");
+    for why in &failed {
+        println!("chaos: FAILED (exit {code}): {why}");
     }
     let json = serde_json::json!({
         "exit_code": code,
-        "failed": failed.iter().map(|f| &f.1).collect::<Vec<_>>(),
+        "failed": failed,
         "safe_state": summary.safe_state,
+        "safe_state_at_s": summary.safe_state_at_s,
         "supervision": {
             "max_restarts": supervision.max_restarts,
             "within_s": supervision.within_s,
@@ -518,14 +496,26 @@ pub fn run(a: &ChaosArgs) -> Result<()> {
         "longest_command_gap_ms": monkey.longest_command_gap_ms,
     });
     let file = out.join("chaos.json");
-    std::fs::write(&file, serde_json::to_string_pretty(&json)?)
-        .with_context(|| format!("writing {}", file.display()))?;
+    crate::outfile::write(&file, serde_json::to_string_pretty(&json)?)?;
     println!("chaos report: {}", file.display());
-    if code != 0 {
-        let _ = std::io::stdout().flush();
-        std::process::exit(code);
+    match outcome {
+        Some(o) => Err(o.into()),
+        None => Ok(()),
     }
-    Ok(())
+}
+
+/// The run's outcome when a check failed: timed out or interrupted as the navigation was,
+/// otherwise missed (exit 1); every failed check is in the reason.
+fn chaos_outcome(summary: &navigate_cmd::Summary, failed: &[String]) -> Option<Outcome> {
+    if failed.is_empty() {
+        return None;
+    }
+    let reason = format!("chaos: {}", failed.join("; "));
+    Some(match summary.outcome {
+        "timed_out" => Outcome::timed_out(reason),
+        "interrupted" => Outcome::interrupted(reason),
+        _ => Outcome::missed(reason),
+    })
 }
 
 #[cfg(test)]
@@ -628,16 +618,18 @@ mod tests {
         let mut monkey = Monkey::new(&args);
         monkey.next = monkey.plan.len();
         assert!(verdict(&summary, &monkey, true).is_empty(), "all well");
-        let codes = |v: Vec<(i32, String)>| v.into_iter().map(|f| f.0).collect::<Vec<_>>();
+        assert!(chaos_outcome(&summary, &[]).is_none());
+        let v = verdict(&summary, &monkey, false);
+        assert_eq!(v.len(), 1);
+        assert!(v[0].contains("more or fewer publishers"), "{v:?}");
         assert_eq!(
-            codes(verdict(&summary, &monkey, false)),
-            [EXIT_GAPS_UNEXPLAINED]
+            chaos_outcome(&summary, &v).map(|o| o.code),
+            Some(crate::outcome::Code::Missed)
         );
         monkey.next = 2;
-        assert_eq!(
-            codes(verdict(&summary, &monkey, true)),
-            [EXIT_FAULTS_UNHEALED]
-        );
+        let v = verdict(&summary, &monkey, true);
+        assert_eq!(v.len(), 1);
+        assert!(v[0].contains("planned faults sent"), "{v:?}");
         summary.reached = false;
         summary.tracker_status = "failed".into();
         summary.safe_state =
@@ -645,17 +637,21 @@ mod tests {
         summary.safe_state_at_s = Some(31.0);
         let v = verdict(&summary, &monkey, true);
         assert_eq!(
-            v[0].1,
+            v[0],
             "safe state: role planner given up after 6 restarts in 20.1 s (limit 5 within 30 s) (at 31.0 s)"
         );
-        assert_eq!(
-            codes(v),
-            [EXIT_SAFE_STATE, EXIT_GOAL_MISSED, EXIT_FAULTS_UNHEALED]
-        );
+        assert_eq!(v.len(), 3, "{v:?}");
+        assert!(v[1].starts_with("the goal was missed"), "{v:?}");
         assert!(
-            verdict(&summary, &monkey, true)[2]
-                .1
-                .contains("0 of 6 planned faults sent, 0 healed")
+            v[2].contains("0 of 6 planned faults sent, 0 healed"),
+            "{v:?}"
+        );
+        summary.outcome = "timed_out";
+        let o = chaos_outcome(&summary, &v).unwrap();
+        assert_eq!(o.code, crate::outcome::Code::TimedOut);
+        assert!(
+            o.reason.starts_with("chaos: safe state: role planner"),
+            "{o}"
         );
     }
 

@@ -19,7 +19,7 @@ mod systemd_cmd;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use outcome::{LOADTEST_EXIT, NAVIGATE_EXIT, OTHER_EXIT, STUDY_EXIT, positive};
+use outcome::{CHAOS_EXIT, LOADTEST_EXIT, NAVIGATE_EXIT, OTHER_EXIT, STUDY_EXIT, positive};
 use srs_runtime::msgs::ControlOp;
 use srs_runtime::{CommonArgs, init_tracing};
 use srs_supervisor::{Launcher, LauncherOptions, Pipeline};
@@ -90,6 +90,7 @@ enum Cmd {
     #[command(after_help = NAVIGATE_EXIT)]
     Navigate(navigate_cmd::NavArgs),
     /// `srs navigate` while every role is SIGKILLed in turn and one SIGSTOPped: restart times.
+    #[command(after_help = CHAOS_EXIT)]
     Chaos(chaos_cmd::ChaosArgs),
     /// Load test: N snakes through the pipeline at a rate vs raw iceoryx2; latency, loss, CPU.
     #[command(after_help = LOADTEST_EXIT)]

@@ -14,6 +14,9 @@ pub enum Code {
     Done = 0,
     /// The run finished but missed what was asked (goal, budget, a check).
     Missed = 1,
+    /// Usage: clap refused a flag, or the flags together ask for what cannot be done (a chaos
+    /// fault plan that does not fit the run).
+    Usage = 2,
     /// A deadline passed before the run finished.
     TimedOut = 3,
     /// Bad input, a file that could not be read or written, IPC or a process failed.
@@ -49,6 +52,15 @@ pub const NAVIGATE_EXIT: &str = exit_help!(
      roles were not ready within 60 s"
 );
 
+pub const CHAOS_EXIT: &str = exit_help!(
+    "the goal was reached with 0 collisions, every planned fault was sent and healed, and every \
+     sequence gap is explained by a restart",
+    "a check failed: the safe state, the goal missed or a collision, a fault not sent or healed, \
+     an unexplained gap (each printed as `chaos: FAILED`); 2 also: a fault plan that cannot fit \
+     the run, refused up front (docs/supervision.md)",
+    "the navigation timed out"
+);
+
 pub const LOADTEST_EXIT: &str = exit_help!(
     "every step held the budget (p99 end to end ≤ --budget-p99-ms, nothing lost); with --sweep: \
      the sweep ran and at least the first snake count held. The goals printed under \"goals\" \
@@ -80,6 +92,12 @@ impl Outcome {
     pub fn missed(reason: impl Into<String>) -> Self {
         Self {
             code: Code::Missed,
+            reason: reason.into(),
+        }
+    }
+    pub fn usage(reason: impl Into<String>) -> Self {
+        Self {
+            code: Code::Usage,
             reason: reason.into(),
         }
     }
