@@ -249,13 +249,14 @@ fn a_role_killed_after_a_healthy_run_restarts_at_once_every_time() {
     let log = dir.join("pipeline.log");
     let mut launcher = launch_logged(&pipeline, &prefix, &[], &log);
     let mut victim = 0;
-    // Three kills, each once the controller has been up 1.2 s (ready for over the 1 s that
-    // makes a run healthy) and well within the 5 s after which the old backoff reset.
+    // Three kills, each once the controller has been ready 1.2 s (over the 1 s that makes a run
+    // healthy; from the ready heartbeat, not the start: a loaded machine takes a while to get
+    // ready) and well within the 5 s after which the old backoff reset.
     for _ in 0..3 {
         victim = wait_for(Duration::from_secs(20), || {
             let r = ps_role(&prefix, "controller")?;
             let pid = r["pid"].as_u64().filter(|&p| p != victim)?;
-            (r["state"] == "ready" && r["uptime_s"].as_f64()? >= 1.2).then_some(pid)
+            (r["state"] == "ready" && r["ready_s"].as_f64()? >= 1.2).then_some(pid)
         })
         .expect("the controller did not come (back) up");
         signal(victim as u32, libc::SIGKILL);

@@ -828,6 +828,8 @@ impl Launcher {
                     "pid": run.map(|x| x.pid),
                     "state": status_word(r),
                     "uptime_s": run.map(|x| x.started.elapsed().as_secs_f64()),
+                    // Since the ready heartbeat: what makes a run healthy (restart_delay).
+                    "ready_s": run.and_then(|x| x.ready_at).map(|t| t.elapsed().as_secs_f64()),
                     "restarts": r.restarts,
                     "last_restart_ms": r.last_restart_ms,
                     "msgs_in_hz": run.map(|x| x.hz.0),
