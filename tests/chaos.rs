@@ -63,7 +63,7 @@ fn fig10a_survives_every_role_being_killed() {
         .and_then(|r| r.split([',', ' ']).next())
         .expect("prefix in the banner");
     // Checkpoints included: the run directory is removed.
-    let left = leftovers(prefix);
+    let left = leftover_files(prefix);
     assert!(left.is_empty(), "files left behind: {left:?}");
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -122,7 +122,7 @@ fn pipeline_runs_restarts_and_cleans_up() {
             "role process {pid} survived the launcher"
         );
     }
-    let left = leftovers(&prefix);
+    let left = leftover_files(&prefix);
     assert!(left.is_empty(), "files left behind: {left:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -166,6 +166,9 @@ impl Drop for Orphans {
             }
         }
         srs_runtime::cleanup_prefix(&self.1);
+        // The killed supervisor's run directory (its lock file); the next `srs up` of the prefix
+        // would clean it (tests/safety.rs), but there is none here.
+        let _ = std::fs::remove_dir_all(run_dir(&self.1));
     }
 }
 

@@ -93,7 +93,7 @@ fn stop(mut launcher: Proc, prefix: &str) {
         .expect("launcher did not stop");
     assert!(status.success(), "launcher exit: {status}");
     // The run's checkpoints go with it: its run directory is removed.
-    let left = leftovers(prefix);
+    let left = leftover_files(prefix);
     assert!(left.is_empty(), "files left behind: {left:?}");
 }
 

@@ -286,25 +286,21 @@ pub fn json_lines(out: &Output) -> Vec<serde_json::Value> {
         .collect()
 }
 
-/// Every file of an iceoryx2 prefix in /dev/shm and under /tmp/iceoryx2.
+/// What a prefix left: every file of it in /dev/shm and under /tmp/iceoryx2, and its run
+/// directory if that still exists (every test's leftover check covers both).
 pub fn leftover_files(prefix: &str) -> Vec<PathBuf> {
-    srs_runtime::prefix_files(prefix)
+    let mut left = srs_runtime::prefix_files(prefix);
+    let dir = run_dir(prefix);
+    if std::fs::symlink_metadata(&dir).is_ok() {
+        left.push(dir);
+    }
+    left
 }
 
 /// The run directory of a prefix (checkpoints, the supervisor's lock) under this test's
 /// environment, as the runtime computes it.
 pub fn run_dir(prefix: &str) -> PathBuf {
     srs_runtime::run_dir_path(prefix).expect("a valid test prefix")
-}
-
-/// What a prefix left: its iceoryx2 files, and its run directory if that still exists.
-pub fn leftovers(prefix: &str) -> Vec<PathBuf> {
-    let mut left = leftover_files(prefix);
-    let dir = run_dir(prefix);
-    if std::fs::symlink_metadata(&dir).is_ok() {
-        left.push(dir);
-    }
-    left
 }
 
 /// A test's own prefix that must leave nothing: when the guard drops (declare it before the
@@ -324,7 +320,7 @@ impl PrefixGuard {
 
 impl Drop for PrefixGuard {
     fn drop(&mut self) {
-        let left = leftovers(&self.prefix);
+        let left = leftover_files(&self.prefix);
         srs_runtime::cleanup_prefix(&self.prefix);
         if let Ok(Some(dir)) = srs_runtime::RunDir::open(&self.prefix) {
             dir.remove_files();
