@@ -523,44 +523,9 @@ pub const CHECKPOINT_VERSION: u32 = 1;
 /// The role name in the checkpoint (and its file name, `controller-<snake>`).
 pub const CHECKPOINT_ROLE: &str = "controller";
 
-/// Which configuration a controller runs: the config file and an FNV-1a hash of its bytes. A
-/// checkpoint learned under other gains or another gait is not resumed.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ConfigId {
-    /// The config file as given (empty: the built-in defaults).
-    pub name: String,
-    /// `fnv1a64:<16 hex digits>` of the file's content.
-    pub hash: String,
-}
-
-impl ConfigId {
-    /// The identity of the config file `name` of these bytes.
-    pub fn of_file(name: &str, content: &[u8]) -> Self {
-        use std::hash::Hasher as _;
-        let mut h = fnv::FnvHasher::default();
-        h.write(content);
-        Self {
-            name: name.to_owned(),
-            hash: format!("fnv1a64:{:016x}", h.finish()),
-        }
-    }
-
-    /// The built-in defaults (no config file).
-    pub fn builtin() -> Self {
-        Self::of_file("", b"")
-    }
-}
-
-impl std::fmt::Display for ConfigId {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        if self.name.is_empty() {
-            write!(f, "built-in ({})", self.hash)
-        } else {
-            write!(f, "{:?} ({})", self.name, self.hash)
-        }
-    }
-}
+/// Which configuration a controller runs: a checkpoint learned under other gains or another
+/// gait is not resumed.
+pub use srs_msgs::files::FileId as ConfigId;
 
 /// What a starting controller knows of its run, to check a checkpoint against.
 #[derive(Debug, Clone, PartialEq)]

@@ -14,7 +14,6 @@
 use crate::Pose;
 use serde::{Deserialize, Serialize};
 use srs_scenario::Arena;
-use std::hash::Hasher;
 
 /// The format of [`SimCheckpoint`]; a file of any other version is refused.
 pub const VERSION: u32 = 1;
@@ -29,41 +28,8 @@ const REACH_SLACK_M: f64 = 1.0;
 /// 1 ms per restart; this covers the restarts and clock adjustments, s.
 const CLOCK_SLACK_S: f64 = 10.0;
 
-/// Which scenario a run simulates: its name and an FNV-1a hash of the file's bytes.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ScenarioId {
-    pub name: String,
-    /// `fnv1a64:<16 hex digits>` of the scenario file's content.
-    pub hash: String,
-}
-
-impl ScenarioId {
-    /// The identity of a scenario named `name` read from a file of these bytes.
-    pub fn of_file(name: &str, content: &[u8]) -> Self {
-        let mut h = fnv::FnvHasher::default();
-        h.write(content);
-        Self {
-            name: name.to_owned(),
-            hash: format!("fnv1a64:{:016x}", h.finish()),
-        }
-    }
-
-    /// A run without a scenario file.
-    pub fn none() -> Self {
-        Self::of_file("", b"")
-    }
-}
-
-impl std::fmt::Display for ScenarioId {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        if self.name.is_empty() {
-            write!(f, "none ({})", self.hash)
-        } else {
-            write!(f, "{:?} ({})", self.name, self.hash)
-        }
-    }
-}
+/// Which scenario a run simulates (its name and a hash of the file).
+pub use srs_msgs::files::FileId as ScenarioId;
 
 /// What a restarted simulator needs to carry on: the pose and the clock, and whose they are.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

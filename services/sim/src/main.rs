@@ -136,7 +136,7 @@ fn main() -> Result<()> {
             &s.name,
             &std::fs::read(p).with_context(|| format!("reading scenario {}", p.display()))?,
         ),
-        _ => ScenarioId::none(),
+        _ => ScenarioId::builtin(),
     };
     let mut params = match &args.params {
         Some(p) => {

@@ -301,43 +301,8 @@ pub const CHECKPOINT_VERSION: u32 = 1;
 /// The role name in the checkpoint (and its file name, `tracker-<snake>`).
 pub const CHECKPOINT_ROLE: &str = "tracker";
 
-/// Which configuration a tracker runs: the config file and an FNV-1a hash of its bytes.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ConfigId {
-    /// The config file as given (empty: the built-in defaults).
-    pub name: String,
-    /// `fnv1a64:<16 hex digits>` of the file's content.
-    pub hash: String,
-}
-
-impl ConfigId {
-    /// The identity of the config file `name` of these bytes.
-    pub fn of_file(name: &str, content: &[u8]) -> Self {
-        use std::hash::Hasher as _;
-        let mut h = fnv::FnvHasher::default();
-        h.write(content);
-        Self {
-            name: name.to_owned(),
-            hash: format!("fnv1a64:{:016x}", h.finish()),
-        }
-    }
-
-    /// The built-in defaults (no config file).
-    pub fn builtin() -> Self {
-        Self::of_file("", b"")
-    }
-}
-
-impl std::fmt::Display for ConfigId {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        if self.name.is_empty() {
-            write!(f, "built-in ({})", self.hash)
-        } else {
-            write!(f, "{:?} ({})", self.name, self.hash)
-        }
-    }
-}
+/// Which configuration a tracker runs.
+pub use srs_msgs::files::FileId as ConfigId;
 
 /// Whose checkpoints a tracker writes and reads.
 #[derive(Debug, Clone, PartialEq, Eq)]

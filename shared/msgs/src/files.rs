@@ -93,6 +93,47 @@ fn human(n: u64) -> String {
     }
 }
 
+/// The identity of an input file a run was started with (a scenario, a role's config): its name
+/// as given and an FNV-1a hash of its content. A checkpoint carries it so a restarted role
+/// resumes only the run it belongs to; it identifies, it does not authenticate (the run
+/// directory's ownership does that).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FileId {
+    /// The file as given (empty: none, the built-in defaults).
+    pub name: String,
+    /// `fnv1a64:<16 hex digits>` of the file's content.
+    pub hash: String,
+}
+
+impl FileId {
+    /// The identity of the file `name` of these bytes.
+    pub fn of_file(name: &str, content: &[u8]) -> Self {
+        use std::hash::Hasher as _;
+        let mut h = fnv::FnvHasher::default();
+        h.write(content);
+        Self {
+            name: name.to_owned(),
+            hash: format!("fnv1a64:{:016x}", h.finish()),
+        }
+    }
+
+    /// No file: the built-in defaults.
+    pub fn builtin() -> Self {
+        Self::of_file("", b"")
+    }
+}
+
+impl std::fmt::Display for FileId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.name.is_empty() {
+            write!(f, "built-in ({})", self.hash)
+        } else {
+            write!(f, "{:?} ({})", self.name, self.hash)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
