@@ -2,9 +2,12 @@
 //! iceoryx2 domain and Zenoh (`srs/<station>/<snake>/<topic>`), and serves its routes and the
 //! remote stations it hears on `srs/bridge/<station>` for `srs ps`.
 //!
-//! `srs-bridge bench` measures latency and loss across the bridge against the local hop.
+//! `srs-bridge bench` measures latency and loss across the bridge against the local hop;
+//! `srs-bridge certs` makes a test CA, station certificates and passwords.
 
 mod bench;
+mod certs;
+mod peers;
 mod relay;
 
 use anyhow::{Context, Result, anyhow};
@@ -14,7 +17,7 @@ use relay::{Shared, inbound, outbound};
 use srs_bridge::keys::station_from_hostname;
 use srs_bridge::{BridgeConfig, status};
 use srs_runtime::msgs::{ControlOp, ControlRequest, ControlResponse, RoleState};
-use srs_runtime::{CommonArgs, Flow, Shell, init_tracing, now_ns};
+use srs_runtime::{CommonArgs, Flow, Shell, now_ns};
 use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
@@ -35,15 +38,18 @@ struct Args {
 enum Cmd {
     /// Latency and loss of N snakes' telemetry at a rate: local hop vs across two bridges.
     Bench(bench::BenchArgs),
+    /// A test CA, a certificate and key per station, and their passwords (see docs/bridge-security.md).
+    Certs(certs::CertsArgs),
 }
 
 fn main() -> Result<()> {
     let args = Args::parse();
     match args.cmd {
         Some(Cmd::Bench(b)) => {
-            init_tracing(args.common.log_format);
+            srs_runtime::init_tracing(args.common.log_format);
             bench::run(&b)
         }
+        Some(Cmd::Certs(c)) => certs::run(&c),
         None => run(args.common),
     }
 }
@@ -58,8 +64,11 @@ fn hostname() -> Option<String> {
     std::str::from_utf8(&buf[..end]).ok().map(str::to_owned)
 }
 
+/// The longest refusal kept in the status (it must fit `srs ps`'s answer with the rest).
+const MAX_REFUSAL_LEN: usize = 400;
+
 fn run(common: CommonArgs) -> Result<()> {
-    init_tracing(common.log_format);
+    peers::init_tracing(common.log_format);
     let path = common.config.clone().ok_or_else(|| {
         anyhow!(
             "srs-bridge needs --config FILE: this station's name, how it reaches the others and which topics go out and come in (e.g. deploy/config/bridge-station.toml)"
@@ -67,8 +76,13 @@ fn run(common: CommonArgs) -> Result<()> {
     })?;
     let text = srs_runtime::msgs::files::read_input(&path, "bridge config")?;
     let host_station = hostname().as_deref().and_then(station_from_hostname);
+    let dir = path.parent().unwrap_or(std::path::Path::new("."));
     let plan = BridgeConfig::parse(&text)
-        .and_then(|c| c.resolve(host_station.as_deref(), common.snake))
+        .and_then(|c| {
+            c.relative_to(dir)
+                .resolve(host_station.as_deref(), common.snake)
+        })
+        .and_then(|mut p| p.load_secrets().map(|()| p))
         .with_context(|| format!("bridge config {}", path.display()))?;
     tracing::info!(station = %plan.station, mode = plan.mode.as_str(), out = plan.out.len(),
         inbound = plan.inbound.len(), "bridging");
@@ -100,7 +114,24 @@ fn run(common: CommonArgs) -> Result<()> {
     let mut threads = vec![("outbound", Some(out)), ("inbound", Some(inb))];
     let mut degraded: Option<String> = None;
     let mut next_info = Instant::now();
+    let mut gate = relay::Gate::default();
     let result = shell.run(|ctx| {
+        for why in peers::take() {
+            let mut why: String = why.chars().take(MAX_REFUSAL_LEN).collect();
+            why.insert_str(0, "Zenoh refused a peer: ");
+            {
+                let mut st = shared.status();
+                st.peers_refused += 1;
+                st.last_peer_refusal = why.clone();
+            }
+            // One report per kind of refusal at a time; digits (addresses, ports) apart.
+            let kind: String = why
+                .chars()
+                .filter(|c| !c.is_ascii_digit())
+                .take(80)
+                .collect();
+            gate.report(&shared, &kind, why);
+        }
         while let Ok(e) = err_rx.try_recv() {
             ctx.report_error(&anyhow!(e));
         }

@@ -78,6 +78,9 @@ pub struct Status {
     /// Samples that arrived under this station's own name (a loop elsewhere), dropped.
     pub own: u64,
     pub last_refusal: String,
+    /// Peers whose link Zenoh refused (TLS, password), and the last such refusal.
+    pub peers_refused: u64,
+    pub last_peer_refusal: String,
     started_ns: u64,
 }
 
@@ -100,6 +103,8 @@ impl Status {
             session: Session::default(),
             own: 0,
             last_refusal: String::new(),
+            peers_refused: 0,
+            last_peer_refusal: String::new(),
             started_ns: now_ns,
         }
     }
@@ -196,6 +201,7 @@ impl Status {
             "stations": stations, "routes": routes,
             "duplicates": t.duplicates + t.stale, "refused": t.refused, "own": self.own,
             "last_refusal": self.last_refusal,
+            "peers_refused": self.peers_refused, "last_peer_refusal": self.last_peer_refusal,
         });
         let mut text = v.to_string();
         let total = self.stations.len();
@@ -212,6 +218,7 @@ impl Status {
             v["routes"] = json!([]);
             v["routes_omitted"] = json!(true);
             v["last_refusal"] = json!("");
+            v["last_peer_refusal"] = json!("");
             text = v.to_string();
         }
         text
@@ -271,7 +278,7 @@ mod tests {
 
     fn plan(snakes: &str) -> Plan {
         BridgeConfig::parse(&format!(
-            "station = \"a\"\nconnect = [\"tcp/h:1\"]\n[[out]]\ntopics = [\"state\"]\nsnakes = [\"{snakes}\"]\n[[in]]\nfrom = \"b\"\ntopics = [\"path\"]\nsnakes = [\"{snakes}\"]\n"
+            "station = \"a\"\nconnect = [\"tcp/127.0.0.1:1\"]\n[[out]]\ntopics = [\"state\"]\nsnakes = [\"{snakes}\"]\n[[in]]\nfrom = \"b\"\ntopics = [\"telemetry\"]\nsnakes = [\"{snakes}\"]\n"
         ))
         .unwrap()
         .resolve(None, 0)

@@ -144,7 +144,8 @@ pub fn open_session(shared: &Shared) {
         attempt += 1;
         let cfg = shared.plan.zenoh_config().to_string();
         let result = zenoh::Config::from_json5(&cfg)
-            .map_err(|e| anyhow!("the Zenoh configuration {cfg} is invalid: {e}"))
+            // Not the configuration itself in the message: it holds the password.
+            .map_err(|e| anyhow!("the Zenoh configuration is invalid: {e}"))
             .and_then(|c| zenoh::open(c).wait().map_err(|e| anyhow!("{e}")));
         match result {
             Ok(session) => {
