@@ -1,4 +1,5 @@
-//! Three base stations on three hosts, bridged over Zenoh (issue 11). Each host is a network
+//! Three base stations on three hosts, bridged over Zenoh (issue 11), with mutual TLS,
+//! user/password authentication and access control (issue 16). Each host is a network
 //! namespace made here, wired to a switch namespace by a veth pair (10.77.0.0/24); each runs
 //! its own pipeline under its own iceoryx2 prefix with `ip netns exec HOST srs up`:
 //!
@@ -13,6 +14,16 @@
 //! plan request made on a during the cut is answered once the link is back (history query on
 //! reconnection). Throughout, every bridged stream's header seq rises strictly (no duplicate,
 //! nothing out of order) and arrives with the origin's seq and stamps.
+//!
+//! Determinism: every station has the same 1 s lease (keep-alive 4), each link has one dialling
+//! side (no gossip), and what depends on a lease running out is polled and asserted only once
+//! at least 1.5 leases have passed.
+//!
+//! A second test (`refused_peers_...`) puts peers that speak Zenoh directly, from a host of
+//! their own, in front of a station that listens on TLS: plain TCP, no password, a wrong
+//! password and a certificate of another CA are refused, with the refusal in the station's
+//! `srs ps`; an authenticated station that publishes under another station's name is dropped
+//! by access control; the allowed station's plan requests come through.
 
 use iceoryx2::prelude::*;
 use srs_e2e::*;
@@ -29,7 +40,12 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 const HOSTS: [&str; 3] = ["a", "b", "c"];
-const CUT: Duration = Duration::from_secs(10);
+const CUT: Duration = Duration::from_secs(6);
+/// Every station's Zenoh lease, and the keep-alives per lease.
+const LEASE: Duration = Duration::from_secs(1);
+const KEEP_ALIVE: u32 = 4;
+/// Nothing that depends on a lease running out is asserted sooner than this.
+const SETTLE: Duration = Duration::from_millis(LEASE.as_millis() as u64 * 3 / 2);
 
 /// `ip ARGS`, its stderr on failure.
 fn ip(args: &[&str]) -> Result<(), String> {
@@ -53,6 +69,8 @@ fn ip(args: &[&str]) -> Result<(), String> {
 struct Lab {
     tag: String,
     made: Vec<String>,
+    /// Host name and address.
+    hosts: Vec<(&'static str, String)>,
 }
 
 impl Lab {
@@ -63,11 +81,25 @@ impl Lab {
         self.ns("sw")
     }
 
-    /// Hosts a, b, c on one switch; panics with what is missing when it cannot.
-    fn new() -> Lab {
+    fn addr(&self, host: &str) -> &str {
+        &self
+            .hosts
+            .iter()
+            .find(|h| h.0 == host)
+            .expect("a host of the lab")
+            .1
+    }
+
+    /// `hosts` (name, last octet of 10.77.0.x) on one switch; namespaces are named
+    /// `srsbr<pid><test>-<host>`. Panics with what is missing when it cannot.
+    fn new(test: &str, hosts: &[(&'static str, u8)]) -> Lab {
         let mut lab = Lab {
-            tag: format!("srsbr{}", std::process::id()),
+            tag: format!("srsbr{}{test}", std::process::id()),
             made: Vec::new(),
+            hosts: hosts
+                .iter()
+                .map(|&(h, n)| (h, format!("10.77.0.{n}")))
+                .collect(),
         };
         let need = |r: Result<(), String>| {
             r.unwrap_or_else(|e| {
@@ -76,7 +108,7 @@ impl Lab {
                 )
             })
         };
-        for h in HOSTS.iter().copied().chain(["sw"]) {
+        for h in hosts.iter().map(|h| h.0).chain(["sw"]) {
             let ns = lab.ns(h);
             need(ip(&["netns", "add", &ns]));
             lab.made.push(ns);
@@ -84,7 +116,7 @@ impl Lab {
         let sw = lab.switch();
         need(ip(&["-n", &sw, "link", "add", "br0", "type", "bridge"]));
         need(ip(&["-n", &sw, "link", "set", "br0", "up"]));
-        for (i, h) in HOSTS.iter().enumerate() {
+        for &(h, n) in hosts {
             let ns = lab.ns(h);
             let port = format!("v{h}");
             need(ip(&[
@@ -93,7 +125,7 @@ impl Lab {
             ]));
             need(ip(&["-n", &sw, "link", "set", &port, "master", "br0"]));
             need(ip(&["-n", &sw, "link", "set", &port, "up"]));
-            let addr = format!("10.77.0.{}/24", i + 1);
+            let addr = format!("10.77.0.{n}/24");
             need(ip(&["-n", &ns, "addr", "add", &addr, "dev", "eth0"]));
             need(ip(&["-n", &ns, "link", "set", "eth0", "up"]));
             need(ip(&["-n", &ns, "link", "set", "lo", "up"]));
@@ -130,6 +162,74 @@ struct CleanPrefix(String);
 impl Drop for CleanPrefix {
     fn drop(&mut self) {
         cleanup_prefix(&self.0);
+    }
+}
+
+/// The settings every station of a test shares: the lease, and quick reconnection.
+fn common() -> String {
+    format!(
+        "lease_ms = {}\nkeep_alive = {KEEP_ALIVE}\nreconnect_ms = 500\n",
+        LEASE.as_millis()
+    )
+}
+
+/// `srs-bridge certs` for `stations` of the lab (their addresses in their certificates).
+fn make_certs(out: &FsPath, lab: &Lab, stations: &[&str]) -> PathBuf {
+    let mut cmd = Command::new(bin("srs-bridge"));
+    cmd.arg("certs").arg("--out").arg(out);
+    for st in stations {
+        cmd.arg("--station").arg(format!("{st}={}", lab.addr(st)));
+    }
+    let made = run(&mut cmd, Duration::from_secs(30));
+    assert!(
+        made.status.success(),
+        "srs-bridge certs: {}",
+        String::from_utf8_lossy(&made.stderr)
+    );
+    out.to_owned()
+}
+
+/// The `[tls]` and `[auth]` tables of station `st` with the files `srs-bridge certs` made.
+fn secure(certs: &FsPath, st: &str) -> String {
+    let c = certs.display();
+    format!(
+        "[tls]\nroot_ca = \"{c}/ca.pem\"\ncert = \"{c}/{st}.pem\"\nkey = \"{c}/{st}.key\"\n\
+         [auth]\nuser = \"{st}\"\npassword_file = \"{c}/{st}.password\"\ndictionary_file = \"{c}/passwords\"\n"
+    )
+}
+
+/// The pipeline logs of `hosts` in `dir`, for a failure's message.
+fn host_logs(dir: &FsPath, hosts: &[&str]) -> String {
+    hosts
+        .iter()
+        .map(|h| {
+            format!(
+                "--- {h}.log\n{}",
+                std::fs::read_to_string(dir.join(format!("{h}.log"))).unwrap_or_default()
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// Stops each `srs up` (they must exit 0), then checks that no prefix left iceoryx2 files.
+fn stop_and_check(ups: Vec<&mut Proc>, prefixes: &[String], logs: impl Fn() -> String) {
+    for p in ups {
+        let status = p.interrupt_and_wait(Duration::from_secs(15));
+        assert!(
+            status.is_some_and(|s| s.success()),
+            "{} did not stop cleanly\n{}",
+            p.name,
+            logs()
+        );
+    }
+    for p in prefixes {
+        cleanup_prefix(p);
+        let left = leftover_files(p);
+        assert!(
+            left.is_empty(),
+            "iceoryx2 files of {p} left behind: {left:?}"
+        );
     }
 }
 
@@ -395,6 +495,15 @@ fn ps_json(prefix: &str) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).expect("ps --json is JSON")
 }
 
+/// `srs ps --json`, or null while nothing answers yet (the pipeline is starting).
+fn try_ps_json(prefix: &str) -> serde_json::Value {
+    let out = run(&mut srs(prefix, &["ps", "--json"]), Duration::from_secs(30));
+    if !out.status.success() {
+        return serde_json::Value::Null;
+    }
+    serde_json::from_slice(&out.stdout).expect("ps --json is JSON")
+}
+
 fn bridge_station<'a>(ps: &'a serde_json::Value, station: &str) -> Option<&'a serde_json::Value> {
     ps["bridges"][0]["stations"]
         .as_array()?
@@ -444,9 +553,10 @@ fn three_stations_bridge_over_zenoh_and_survive_a_cut_link() {
     ] {
         bin(b);
     }
-    let lab = Lab::new();
+    let lab = Lab::new("s", &[("a", 1), ("b", 2), ("c", 3)]);
     let dir = std::env::temp_dir().join(format!("{}-files", lab.tag));
     std::fs::create_dir_all(&dir).unwrap();
+    let certs = make_certs(&dir.join("certs"), &lab, &HOSTS);
     let d = deploy_dir();
     let d = d.display();
     let prefixes: Vec<String> = HOSTS
@@ -454,7 +564,7 @@ fn three_stations_bridge_over_zenoh_and_survive_a_cut_link() {
         .map(|h| unique_prefix(&format!("bridge_{h}")))
         .collect();
     let _clean: Vec<CleanPrefix> = prefixes.iter().cloned().map(CleanPrefix).collect();
-    let bridge_common = "lease_ms = 2000\nreconnect_ms = 500\n";
+    let bridge_common = common();
     let a = write_station(
         &dir,
         "a",
@@ -484,8 +594,9 @@ depends_on = ["sensing"]
 "#
         ),
         &format!(
-            "station = \"a\"\nlisten = [\"tcp/10.77.0.1:7447\"]\nconnect = [\"tcp/10.77.0.2:7447\"]\n{bridge_common}\
-             [[out]]\ntopics = [\"state\", \"plan_request\"]\n[[in]]\nfrom = \"b\"\ntopics = [\"path\"]\n"
+            "station = \"a\"\nlisten = [\"tls/10.77.0.1:7447\"]\nconnect = [\"tls/10.77.0.2:7447\"]\n{bridge_common}{}\
+             [[out]]\ntopics = [\"state\", \"plan_request\"]\n[[in]]\nfrom = \"b\"\ntopics = [\"path\"]\nallow_actuation = true\n",
+            secure(&certs, "a")
         ),
     );
     let b = write_station(
@@ -493,9 +604,10 @@ depends_on = ["sensing"]
         "b",
         "[[role]]\nname = \"planner\"\nimplementation = \"astar\"\nbinary = \"srs-planner\"\n",
         &format!(
-            "station = \"b\"\nlisten = [\"tcp/10.77.0.2:7447\"]\n{bridge_common}\
-             [[out]]\ntopics = [\"path\"]\n[[in]]\nfrom = \"a\"\ntopics = [\"plan_request\"]\n\
-             [[in]]\nfrom = \"*\"\ntopics = [\"state\"]\nsnakes = [0, 1]\n"
+            "station = \"b\"\nlisten = [\"tls/10.77.0.2:7447\"]\n{bridge_common}{}\
+             [[out]]\ntopics = [\"path\"]\n[[in]]\nfrom = \"a\"\ntopics = [\"plan_request\"]\nallow_actuation = true\n\
+             [[in]]\nfrom = \"*\"\ntopics = [\"state\"]\nsnakes = [0, 1]\n",
+            secure(&certs, "b")
         ),
     );
     let c = write_station(
@@ -522,8 +634,9 @@ depends_on = ["sensing"]
 "#
         ),
         &format!(
-            "station = \"c\"\nlisten = [\"tcp/10.77.0.3:7447\"]\nconnect = [\"tcp/10.77.0.1:7447\", \"tcp/10.77.0.2:7447\"]\n{bridge_common}\
-             [[out]]\ntopics = [\"state\"]\n[[in]]\nfrom = \"*\"\ntopics = [\"state\"]\nsnakes = [0]\n"
+            "station = \"c\"\nlisten = [\"tls/10.77.0.3:7447\"]\nconnect = [\"tls/10.77.0.1:7447\", \"tls/10.77.0.2:7447\"]\n{bridge_common}{}\
+             [[out]]\ntopics = [\"state\"]\n[[in]]\nfrom = \"*\"\ntopics = [\"state\"]\nsnakes = [0]\n",
+            secure(&certs, "c")
         ),
     );
 
@@ -545,18 +658,7 @@ depends_on = ["sensing"]
         }
         ups.push(Proc::spawn(&format!("srs up on {h}"), &mut cmd));
     }
-    let logs = || {
-        HOSTS
-            .iter()
-            .map(|h| {
-                format!(
-                    "--- {h}.log\n{}",
-                    std::fs::read_to_string(dir.join(format!("{h}.log"))).unwrap_or_default()
-                )
-            })
-            .collect::<Vec<_>>()
-            .join("\n")
-    };
+    let logs = || host_logs(&dir, &HOSTS);
 
     let epoch = Instant::now();
     let seen: Shared = Arc::default();
@@ -692,20 +794,21 @@ depends_on = ["sensing"]
     lab.link("a", false);
     std::thread::sleep(Duration::from_secs(1));
     let req2 = requester.send(srs_planner::msgs::request_from_scenario(&scenario, 2).unwrap());
-    // Once the 2 s lease has run out (later on a loaded machine: polled, within the cut), the
+    // Once the lease has run out (polled; asserted no sooner than 1.5 leases after the cut), the
     // others have seen station a go and a misses b.
-    let mut ps_c_cut = ps_json(&prefixes[2]);
-    let mut ps_a_cut = ps_json(&prefixes[0]);
-    while now() - t_cut < CUT.as_secs_f64() - 1.0 {
-        ps_c_cut = ps_json(&prefixes[2]);
-        ps_a_cut = ps_json(&prefixes[0]);
-        let c_lost_a = bridge_station(&ps_c_cut, "a").map(|s| s["alive"].clone())
+    let cut_seen = wait_for(CUT - Duration::from_secs(1), || {
+        let ps_c = ps_json(&prefixes[2]);
+        let ps_a = ps_json(&prefixes[0]);
+        let c_lost_a = bridge_station(&ps_c, "a").map(|s| s["alive"].clone())
             == Some(serde_json::json!(false));
-        if c_lost_a && role_state(&ps_a_cut, "bridge") == "degraded" {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(200));
-    }
+        (now() - t_cut >= SETTLE.as_secs_f64()
+            && c_lost_a
+            && role_state(&ps_a, "bridge") == "degraded")
+            .then_some((ps_c, ps_a))
+    });
+    let (ps_c_cut, ps_a_cut) =
+        cut_seen.unwrap_or_else(|| (ps_json(&prefixes[2]), ps_json(&prefixes[0])));
+    let cut_seen_s = now() - t_cut;
     let rest = CUT.as_secs_f64() - (now() - t_cut);
     std::thread::sleep(Duration::from_secs_f64(rest.max(0.0)));
     let t_restore = now();
@@ -773,9 +876,15 @@ depends_on = ["sensing"]
         "a's tracker never took path 2\n{}",
         logs()
     );
-    std::thread::sleep(Duration::from_secs(1));
-    let ps_c_back = ps_json(&prefixes[2]);
-    let ps_a_back = ps_json(&prefixes[0]);
+    // Both bridges report ready again once they hear each other (polled).
+    let back_ready = wait_for(Duration::from_secs(20), || {
+        let c = ps_json(&prefixes[2]);
+        let a = ps_json(&prefixes[0]);
+        (role_state(&a, "bridge") == "ready" && role_state(&c, "bridge") == "ready")
+            .then_some((c, a))
+    });
+    let (ps_c_back, ps_a_back) =
+        back_ready.unwrap_or_else(|| (ps_json(&prefixes[2]), ps_json(&prefixes[0])));
 
     stop.store(true, Ordering::Relaxed);
     for m in monitors {
@@ -855,34 +964,365 @@ depends_on = ["sensing"]
         assert_eq!(role_state(ps, "bridge"), "ready", "{h} after the cut: {ps}");
     }
 
-    for mut p in ups {
-        let status = p.interrupt_and_wait(Duration::from_secs(15));
-        assert!(
-            status.is_some_and(|s| s.success()),
-            "{} did not stop cleanly\n{}",
-            p.name,
-            logs()
-        );
-    }
     drop(requester);
-    for p in &prefixes {
-        cleanup_prefix(p);
-        let left = leftover_files(p);
-        assert!(
-            left.is_empty(),
-            "iceoryx2 files of {p} left behind: {left:?}"
-        );
-    }
+    stop_and_check(ups.iter_mut().collect(), &prefixes, logs);
     eprintln!(
         "bridge e2e: bridges connected {connect_s:.2} s after ready; plan a→b→a {:.0} ms; \
+         cut seen by c and a within {cut_seen_s:.2} s (lease {} ms); \
          after a {:.0} s cut, snake 0 back at c in {reconnect_s:.2} s, path 2 at a {:.2} s after the restore; \
          {lost_in_cut} of snake 0's state lost at c during the cut; a's bridge dropped {} duplicate(s); test {:.1} s",
         plan_round_trip_s * 1e3,
+        LEASE.as_millis(),
         CUT.as_secs_f64(),
         path2.t - t_restore,
         ps_a_back["bridges"][0]["duplicates"],
         started.elapsed().as_secs_f64()
     );
     // Kept on a failure, with the three pipelines' logs.
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Runs `f` on a thread inside network namespace `ns`. Zenoh's runtime threads are made by the
+/// first session this process opens and stay in that thread's namespace, so every Zenoh session
+/// of this test process is opened (and closed) from one host, through this.
+fn in_netns<T: Send>(ns: &str, f: impl FnOnce() -> T + Send) -> T {
+    use std::os::fd::AsRawFd;
+    let path = format!("/run/netns/{ns}");
+    std::thread::scope(|sc| {
+        sc.spawn(|| {
+            let fd = std::fs::File::open(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+            // SAFETY: setns on an fd we own; it changes only this thread's network namespace.
+            let r = unsafe { libc::setns(fd.as_raw_fd(), libc::CLONE_NEWNET) };
+            assert_eq!(r, 0, "setns {path}: {}", std::io::Error::last_os_error());
+            f()
+        })
+        .join()
+        .expect("the thread in the namespace panicked")
+    })
+}
+
+/// What a peer presents: its TLS files (CA it trusts, its certificate and key) and user/password.
+struct Peer<'a> {
+    endpoint: String,
+    tls: Option<(PathBuf, PathBuf, PathBuf)>,
+    usrpwd: Option<(&'a str, String)>,
+}
+
+impl Peer<'_> {
+    /// Opens a Zenoh session that must connect within 3 s (or fails with Zenoh's error).
+    fn open(&self) -> Result<zenoh::Session, String> {
+        use zenoh::Wait;
+        let mut z = serde_json::json!({
+            "mode": "peer",
+            "listen": {"endpoints": []},
+            "connect": {"endpoints": [self.endpoint], "timeout_ms": 3000, "exit_on_failure": true,
+                        "retry": {"period_init_ms": 250, "period_max_ms": 500}},
+            "scouting": {"multicast": {"enabled": false}, "gossip": {"enabled": false}},
+            "transport": {"link": {"tx": {"lease": LEASE.as_millis() as u64, "keep_alive": KEEP_ALIVE}}},
+        });
+        if let Some((ca, cert, key)) = &self.tls {
+            z["transport"]["link"]["tls"] = serde_json::json!({
+                "root_ca_certificate": ca, "connect_certificate": cert, "connect_private_key": key,
+                "enable_mtls": true,
+            });
+        }
+        if let Some((u, p)) = &self.usrpwd {
+            z["transport"]["auth"] = serde_json::json!({"usrpwd": {"user": u, "password": p}});
+        }
+        let cfg = zenoh::Config::from_json5(&z.to_string()).map_err(|e| format!("config: {e}"))?;
+        zenoh::open(cfg).wait().map_err(|e| e.to_string())
+    }
+}
+
+fn in_route<'a>(ps: &'a serde_json::Value, topic: &str) -> &'a serde_json::Value {
+    ps["bridges"][0]["routes"]
+        .as_array()
+        .and_then(|r| r.iter().find(|r| r["dir"] == "in" && r["topic"] == topic))
+        .unwrap_or(&serde_json::Value::Null)
+}
+
+fn received_from(ps: &serde_json::Value, station: &str) -> u64 {
+    bridge_station(ps, station)
+        .and_then(|s| s["received"].as_u64())
+        .unwrap_or(0)
+}
+
+fn make_plan_requests(node: &Node<ipc::Service>, h: &str) -> Vec<Box<dyn Poll>> {
+    vec![watch::<PlanRequest>(node, h, 0, |r| r.request_id)]
+}
+
+#[test]
+fn refused_peers_show_in_srs_ps_and_the_allowed_one_gets_through() {
+    for b in ["srs", "srs-bridge"] {
+        bin(b);
+    }
+    let lab = Lab::new("r", &[("a", 1), ("b", 2), ("x", 9)]);
+    let dir = std::env::temp_dir().join(format!("{}-files", lab.tag));
+    std::fs::create_dir_all(&dir).unwrap();
+    // One CA for the stations (c is an authenticated station that plays foul, from host x), and
+    // another CA whose certificate says "a".
+    let certs = dir.join("certs");
+    let mut cmd = Command::new(bin("srs-bridge"));
+    cmd.arg("certs").arg("--out").arg(&certs).args([
+        "--station",
+        "a=10.77.0.1",
+        "--station",
+        "b=10.77.0.2",
+        "--station",
+        "c=10.77.0.9",
+    ]);
+    assert!(run(&mut cmd, Duration::from_secs(30)).status.success());
+    let other_ca = make_certs(&dir.join("other-ca"), &lab, &["a"]);
+    let password = |st: &str| {
+        std::fs::read_to_string(certs.join(format!("{st}.password")))
+            .unwrap()
+            .trim()
+            .to_owned()
+    };
+    let files = |ca: &FsPath, dir: &FsPath, st: &str| {
+        (
+            ca.join("ca.pem"),
+            dir.join(format!("{st}.pem")),
+            dir.join(format!("{st}.key")),
+        )
+    };
+
+    let prefixes: Vec<String> = ["a", "b"]
+        .iter()
+        .map(|h| unique_prefix(&format!("bridge_sec_{h}")))
+        .collect();
+    let _clean: Vec<CleanPrefix> = prefixes.iter().cloned().map(CleanPrefix).collect();
+    let b = write_station(
+        &dir,
+        "b",
+        "",
+        &format!(
+            "station = \"b\"\nlisten = [\"tls/10.77.0.2:7447\"]\n{}{}\
+             [[in]]\nfrom = \"a\"\ntopics = [\"plan_request\"]\nallow_actuation = true\n\
+             [[in]]\nfrom = \"*\"\ntopics = [\"telemetry\"]\n",
+            common(),
+            secure(&certs, "b")
+        ),
+    );
+    let a = write_station(
+        &dir,
+        "a",
+        "",
+        &format!(
+            "station = \"a\"\nconnect = [\"tls/10.77.0.2:7447\"]\n{}{}[[out]]\ntopics = [\"plan_request\"]\n",
+            common(),
+            secure(&certs, "a")
+        ),
+    );
+    let up = |h: &str, pipeline: &FsPath, prefix: &str| {
+        let log = std::fs::File::create(dir.join(format!("{h}.log"))).unwrap();
+        Proc::spawn(
+            &format!("srs up on {h}"),
+            Command::new("ip")
+                .args(["netns", "exec", &lab.ns(h)])
+                .arg(bin("srs"))
+                .arg("up")
+                .arg(pipeline)
+                .args(["--prefix", prefix])
+                .env("RUST_LOG", "info")
+                .stdout(log.try_clone().unwrap())
+                .stderr(log),
+        )
+    };
+    let logs = || host_logs(&dir, &["a", "b"]);
+    let mut up_b = up("b", &b, &prefixes[1]);
+    let epoch = Instant::now();
+    let seen: Shared = Arc::default();
+    let stop = Arc::new(AtomicBool::new(false));
+    let _stop_monitor = StopOnDrop(Arc::clone(&stop));
+    let monitor_b = monitor(
+        prefixes[1].clone(),
+        "b",
+        Arc::clone(&seen),
+        Arc::clone(&stop),
+        epoch,
+        make_plan_requests,
+    );
+    let ps_b = || try_ps_json(&prefixes[1]);
+    let open = wait_for(Duration::from_secs(60), || {
+        let ps = ps_b();
+        (ps["bridges"][0]["session"]["open"] == true).then_some(())
+    });
+    assert!(
+        open.is_some(),
+        "b's bridge never opened its session\n{}",
+        logs()
+    );
+
+    // Each refused peer: what it is told, and what b's bridge shows.
+    let ep = "tls/10.77.0.2:7447".to_owned();
+    let attempts: Vec<(&str, Peer, &str)> = vec![
+        (
+            "plain TCP",
+            Peer {
+                endpoint: "tcp/10.77.0.2:7447".into(),
+                tls: None,
+                usrpwd: None,
+            },
+            "InvalidContentType",
+        ),
+        (
+            "certificate of another CA",
+            Peer {
+                endpoint: ep.clone(),
+                tls: Some(files(&certs, &other_ca, "a")),
+                usrpwd: Some(("a", password("a"))),
+            },
+            // Same CA name, other key: rustls finds the issuer and fails its signature.
+            "invalid peer certificate",
+        ),
+        (
+            "no credentials",
+            Peer {
+                endpoint: ep.clone(),
+                tls: Some(files(&certs, &certs, "c")),
+                usrpwd: None,
+            },
+            "UsrPwd",
+        ),
+        (
+            "wrong password",
+            Peer {
+                endpoint: ep.clone(),
+                tls: Some(files(&certs, &certs, "c")),
+                usrpwd: Some(("c", "not-the-password".into())),
+            },
+            "Invalid password",
+        ),
+    ];
+    let mut report = Vec::new();
+    for (what, peer, want) in &attempts {
+        let before = ps_b()["bridges"][0]["peers_refused"].as_u64().unwrap_or(0);
+        let told = in_netns(&lab.ns("x"), || match peer.open() {
+            Ok(s) => {
+                let _ = zenoh::Wait::wait(s.close());
+                None
+            }
+            Err(e) => Some(e),
+        });
+        let told = told.unwrap_or_else(|| panic!("{what}: the peer was let in\n{}", logs()));
+        let shown = wait_for(Duration::from_secs(10), || {
+            let ps = ps_b();
+            let b = &ps["bridges"][0];
+            let last = b["last_peer_refusal"].as_str().unwrap_or("").to_owned();
+            (b["peers_refused"].as_u64().unwrap_or(0) > before && last.contains(want))
+                .then_some(last)
+        })
+        .unwrap_or_else(|| {
+            panic!(
+                "{what}: b's bridge does not show the refusal ({want}): {}\n{}",
+                ps_b(),
+                logs()
+            )
+        });
+        report.push(format!(
+            "{what}:\n  the peer is told: {told}\n  b's srs ps shows: {shown}"
+        ));
+    }
+    let ps = ps_b();
+    assert_eq!(
+        received_from(&ps, "a") + received_from(&ps, "c"),
+        0,
+        "a refused peer's data reached b: {ps}"
+    );
+    let ps_text = run(&mut srs(&prefixes[1], &["ps"]), Duration::from_secs(30));
+    let ps_text = String::from_utf8_lossy(&ps_text.stdout).into_owned();
+    assert!(
+        ps_text
+            .lines()
+            .any(|l| l.starts_with("bridge ") && l.contains("Zenoh refused a peer: ")),
+        "srs ps on b:\n{ps_text}"
+    );
+
+    // c is a station of the CA with its password, so it gets a session; but access control
+    // lets it write only its own keys of what b takes in: its telemetry (any station's) crosses
+    // and is refused by the envelope check, its plan requests as "a" never reach b's relay.
+    let impostor = Peer {
+        endpoint: ep.clone(),
+        tls: Some(files(&certs, &certs, "c")),
+        usrpwd: Some(("c", password("c"))),
+    };
+    let forged = in_netns(&lab.ns("x"), || {
+        use zenoh::Wait;
+        let s = impostor.open().expect("an authenticated station connects");
+        let t0 = Instant::now();
+        let mut sent = 0u64;
+        let crossed = wait_for(Duration::from_secs(20), || {
+            s.put("srs/a/0/plan_request", vec![0u8; 64]).wait().unwrap();
+            s.put("srs/c/0/telemetry", vec![0u8; 64]).wait().unwrap();
+            sent += 1;
+            let ps = ps_b();
+            (t0.elapsed() >= SETTLE && received_from(&ps, "c") > 0).then_some(ps)
+        });
+        s.close().wait().unwrap();
+        (crossed, sent)
+    });
+    let (crossed, sent) = forged;
+    let ps = crossed.unwrap_or_else(|| {
+        panic!(
+            "c's own telemetry never reached b's relay (control): {}\n{}",
+            ps_b(),
+            logs()
+        )
+    });
+    assert_eq!(
+        received_from(&ps, "a"),
+        0,
+        "c's puts under a's name reached b: {ps}"
+    );
+    assert_eq!(in_route(&ps, "plan_request")["refused"], 0, "{ps}");
+    assert_eq!(in_route(&ps, "plan_request")["samples"], 0, "{ps}");
+    assert!(
+        in_route(&ps, "telemetry")["refused"].as_u64().unwrap_or(0) > 0,
+        "{ps}"
+    );
+    report.push(format!(
+        "authenticated c putting under a's name ({sent} puts): {} received from a at b; its own telemetry: {} refused by the envelope check",
+        received_from(&ps, "a"),
+        in_route(&ps, "telemetry")["refused"]
+    ));
+
+    // The allowed station: a's plan request crosses to b.
+    let mut up_a = up("a", &a, &prefixes[0]);
+    let a_open = wait_for(Duration::from_secs(60), || {
+        let ps = ps_b();
+        bridge_station(&ps, "a")
+            .is_some_and(|s| s["alive"] == true)
+            .then_some(())
+    });
+    assert!(a_open.is_some(), "b never heard station a\n{}", logs());
+    let mut requester = Requester::new(&prefixes[0]);
+    let got = wait_for(Duration::from_secs(20), || {
+        let mut r = PlanRequest::zeroed();
+        r.request_id = 7;
+        let req = requester.send(r);
+        let s = stream(&seen, "b", Topic::PlanRequest, 0);
+        s.recs
+            .iter()
+            .find(|r| r.tag == 7)
+            .map(|r| (r.origin_ns, req))
+    });
+    assert!(
+        got.is_some(),
+        "a's plan request never reached b\n{}",
+        logs()
+    );
+    let reqs = stream(&seen, "b", Topic::PlanRequest, 0);
+    assert!(
+        reqs.recs.iter().all(|r| r.tag == 7),
+        "b published plan requests that a did not send: {:?}",
+        reqs.recs
+    );
+
+    stop.store(true, Ordering::Relaxed);
+    monitor_b.join().unwrap();
+    drop(requester);
+    stop_and_check(vec![&mut up_a, &mut up_b], &prefixes, logs);
+    eprintln!("refusals:\n{}", report.join("\n"));
     let _ = std::fs::remove_dir_all(&dir);
 }
