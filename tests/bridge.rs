@@ -1183,7 +1183,7 @@ fn refused_peers_show_in_srs_ps_and_the_allowed_one_gets_through() {
                 tls: Some(files(&certs, &certs, "c")),
                 usrpwd: None,
             },
-            "UsrPwd",
+            "UsrPwd extension - Recv InitSyn. Expected extension.",
         ),
         (
             "wrong password",
@@ -1209,9 +1209,17 @@ fn refused_peers_show_in_srs_ps_and_the_allowed_one_gets_through() {
         let shown = wait_for(Duration::from_secs(10), || {
             let ps = ps_b();
             let b = &ps["bridges"][0];
-            let last = b["last_peer_refusal"].as_str().unwrap_or("").to_owned();
-            (b["peers_refused"].as_u64().unwrap_or(0) > before && last.contains(want))
-                .then_some(last)
+            // Recent kinds, not only the last: a peer that gives up mid-handshake adds its own.
+            let recent = b["recent_peer_refusals"]
+                .as_array()
+                .cloned()
+                .unwrap_or_default();
+            let hit = recent
+                .iter()
+                .filter_map(|r| r["reason"].as_str())
+                .find(|r| r.contains(want))
+                .map(str::to_owned);
+            hit.filter(|_| b["peers_refused"].as_u64().unwrap_or(0) > before)
         })
         .unwrap_or_else(|| {
             panic!(

@@ -119,11 +119,7 @@ fn run(common: CommonArgs) -> Result<()> {
         for why in peers::take() {
             let mut why: String = why.chars().take(MAX_REFUSAL_LEN).collect();
             why.insert_str(0, "Zenoh refused a peer: ");
-            {
-                let mut st = shared.status();
-                st.peers_refused += 1;
-                st.last_peer_refusal = why.clone();
-            }
+            shared.status().peer_refused(&why);
             // One report per kind of refusal at a time; digits (addresses, ports) apart.
             let kind: String = why
                 .chars()

@@ -81,8 +81,13 @@ pub struct Status {
     /// Peers whose link Zenoh refused (TLS, password), and the last such refusal.
     pub peers_refused: u64,
     pub last_peer_refusal: String,
+    /// The last [`RECENT_REFUSALS`] different refusals with their counts, the latest first.
+    pub recent_peer_refusals: Vec<(String, u64)>,
     started_ns: u64,
 }
+
+/// How many different peer refusals the status keeps.
+pub const RECENT_REFUSALS: usize = 4;
 
 impl Status {
     pub fn new(plan: &Plan, now_ns: u64) -> Self {
@@ -105,6 +110,7 @@ impl Status {
             last_refusal: String::new(),
             peers_refused: 0,
             last_peer_refusal: String::new(),
+            recent_peer_refusals: Vec::new(),
             started_ns: now_ns,
         }
     }
@@ -116,6 +122,19 @@ impl Status {
             s.changed_ns = now_ns;
         }
         s.alive = alive;
+    }
+
+    /// Zenoh refused a peer's link, for `reason`.
+    pub fn peer_refused(&mut self, reason: &str) {
+        self.peers_refused += 1;
+        self.last_peer_refusal = reason.to_owned();
+        let r = &mut self.recent_peer_refusals;
+        let count = match r.iter().position(|(m, _)| m == reason) {
+            Some(i) => r.remove(i).1 + 1,
+            None => 1,
+        };
+        r.insert(0, (reason.to_owned(), count));
+        r.truncate(RECENT_REFUSALS);
     }
 
     /// A sample arrived from `station`.
@@ -202,6 +221,8 @@ impl Status {
             "duplicates": t.duplicates + t.stale, "refused": t.refused, "own": self.own,
             "last_refusal": self.last_refusal,
             "peers_refused": self.peers_refused, "last_peer_refusal": self.last_peer_refusal,
+            "recent_peer_refusals": self.recent_peer_refusals.iter()
+                .map(|(m, n)| json!({"reason": m, "count": n})).collect::<Vec<_>>(),
         });
         let mut text = v.to_string();
         let total = self.stations.len();
@@ -219,6 +240,7 @@ impl Status {
             v["routes_omitted"] = json!(true);
             v["last_refusal"] = json!("");
             v["last_peer_refusal"] = json!("");
+            v["recent_peer_refusals"] = json!([]);
             text = v.to_string();
         }
         text
@@ -324,6 +346,32 @@ mod tests {
         assert!(s.degraded(&p.expected_stations()).unwrap().contains("b"));
         s.session.open = false;
         assert!(s.degraded(&[]).unwrap().contains("Zenoh session"));
+    }
+
+    #[test]
+    fn peer_refusals_keep_the_latest_kinds() {
+        let mut s = Status::new(&plan("0-1"), 0);
+        for m in ["a", "b", "a", "c", "d", "e"] {
+            s.peer_refused(m);
+        }
+        assert_eq!(s.peers_refused, 6);
+        assert_eq!(s.last_peer_refusal, "e");
+        let kinds: Vec<(&str, u64)> = s
+            .recent_peer_refusals
+            .iter()
+            .map(|(m, n)| (m.as_str(), *n))
+            .collect();
+        assert_eq!(kinds, [("e", 1), ("d", 1), ("c", 1), ("a", 2)]);
+        let v: Value = serde_json::from_str(&s.to_json(0, 4000)).unwrap();
+        assert_eq!(
+            v["recent_peer_refusals"][3],
+            json!({"reason": "a", "count": 2})
+        );
+        // Long refusals still fit one answer.
+        for k in 0..10 {
+            s.peer_refused(&format!("{k}{}", "x".repeat(400)));
+        }
+        assert!(s.to_json(0, 4000).len() <= 4000);
     }
 
     #[test]
