@@ -46,6 +46,32 @@ const LEASE: Duration = Duration::from_secs(1);
 const KEEP_ALIVE: u32 = 4;
 /// Nothing that depends on a lease running out is asserted sooner than this.
 const SETTLE: Duration = Duration::from_millis(LEASE.as_millis() as u64 * 3 / 2);
+/// Between two polls of `srs ps` (each call is a process that opens iceoryx2 nodes).
+const PS_EVERY: Duration = Duration::from_millis(300);
+
+/// The tests of this file run one at a time: each starts a dozen processes, and both at once on
+/// a 2-core machine starve station a's controller past the sim's 250 ms dead man.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    // A test that failed holding the lock leaves nothing the next one depends on.
+    ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Polls `f` every [`PS_EVERY`] until it returns `Some` or `timeout` passes: for conditions read
+/// through `srs ps`, which cost a process each.
+fn poll_ps<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
+    let end = Instant::now() + timeout;
+    loop {
+        if let Some(v) = f() {
+            return Some(v);
+        }
+        if Instant::now() > end {
+            return None;
+        }
+        std::thread::sleep(PS_EVERY);
+    }
+}
 
 /// `ip ARGS`, its stderr on failure.
 fn ip(args: &[&str]) -> Result<(), String> {
@@ -541,6 +567,7 @@ fn assert_rising(what: &str, s: &Stream) {
 
 #[test]
 fn three_stations_bridge_over_zenoh_and_survive_a_cut_link() {
+    let _serial = one_at_a_time();
     let started = Instant::now();
     for b in [
         "srs",
@@ -796,7 +823,7 @@ depends_on = ["sensing"]
     let req2 = requester.send(srs_planner::msgs::request_from_scenario(&scenario, 2).unwrap());
     // Once the lease has run out (polled; asserted no sooner than 1.5 leases after the cut), the
     // others have seen station a go and a misses b.
-    let cut_seen = wait_for(CUT - Duration::from_secs(1), || {
+    let cut_seen = poll_ps(CUT - Duration::from_secs(1), || {
         let ps_c = ps_json(&prefixes[2]);
         let ps_a = ps_json(&prefixes[0]);
         let c_lost_a = bridge_station(&ps_c, "a").map(|s| s["alive"].clone())
@@ -877,7 +904,7 @@ depends_on = ["sensing"]
         logs()
     );
     // Both bridges report ready again once they hear each other (polled).
-    let back_ready = wait_for(Duration::from_secs(20), || {
+    let back_ready = poll_ps(Duration::from_secs(20), || {
         let c = ps_json(&prefixes[2]);
         let a = ps_json(&prefixes[0]);
         (role_state(&a, "bridge") == "ready" && role_state(&c, "bridge") == "ready")
@@ -934,15 +961,22 @@ depends_on = ["sensing"]
         assert_rising(&format!("{h} state/{n}"), &s(h, Topic::State, n));
     }
     // The bridged samples are the origin's, header and all.
+    // (a's own monitor may miss a sample when the machine is loaded: it counts it as lost, and
+    // only that many of c's may be missing from a's record.)
     let origin: BTreeMap<u64, u64> = state_a.recs.iter().map(|r| (r.seq, r.origin_ns)).collect();
+    let mut unseen_at_a = 0;
     for r in &c0.recs {
-        assert_eq!(
-            origin.get(&r.seq),
-            Some(&r.origin_ns),
-            "c's snake-0 seq {} is not a's",
-            r.seq
-        );
+        match origin.get(&r.seq) {
+            Some(&o) => assert_eq!(o, r.origin_ns, "c's snake-0 seq {} is not a's", r.seq),
+            None => unseen_at_a += 1,
+        }
     }
+    assert!(
+        unseen_at_a <= state_a.stats.lost,
+        "{unseen_at_a} of c's snake-0 samples are unknown at a, which lost only {} ({:?})",
+        state_a.stats.lost,
+        state_a.stats
+    );
     let lost_in_cut = c0.stats.lost;
     // One request, one answer, one path each way, though the link went down and queries
     // re-sent the last of each after it came back.
@@ -1053,6 +1087,7 @@ fn make_plan_requests(node: &Node<ipc::Service>, h: &str) -> Vec<Box<dyn Poll>> 
 
 #[test]
 fn refused_peers_show_in_srs_ps_and_the_allowed_one_gets_through() {
+    let _serial = one_at_a_time();
     for b in ["srs", "srs-bridge"] {
         bin(b);
     }
@@ -1144,7 +1179,7 @@ fn refused_peers_show_in_srs_ps_and_the_allowed_one_gets_through() {
         make_plan_requests,
     );
     let ps_b = || try_ps_json(&prefixes[1]);
-    let open = wait_for(Duration::from_secs(60), || {
+    let open = poll_ps(Duration::from_secs(60), || {
         let ps = ps_b();
         (ps["bridges"][0]["session"]["open"] == true).then_some(())
     });
@@ -1206,7 +1241,7 @@ fn refused_peers_show_in_srs_ps_and_the_allowed_one_gets_through() {
             Err(e) => Some(e),
         });
         let told = told.unwrap_or_else(|| panic!("{what}: the peer was let in\n{}", logs()));
-        let shown = wait_for(Duration::from_secs(10), || {
+        let shown = poll_ps(Duration::from_secs(10), || {
             let ps = ps_b();
             let b = &ps["bridges"][0];
             // Recent kinds, not only the last: a peer that gives up mid-handshake adds its own.
@@ -1260,7 +1295,7 @@ fn refused_peers_show_in_srs_ps_and_the_allowed_one_gets_through() {
         let s = impostor.open().expect("an authenticated station connects");
         let t0 = Instant::now();
         let mut sent = 0u64;
-        let crossed = wait_for(Duration::from_secs(20), || {
+        let crossed = poll_ps(Duration::from_secs(20), || {
             s.put("srs/a/0/plan_request", vec![0u8; 64]).wait().unwrap();
             s.put("srs/c/0/telemetry", vec![0u8; 64]).wait().unwrap();
             sent += 1;
@@ -1297,7 +1332,7 @@ fn refused_peers_show_in_srs_ps_and_the_allowed_one_gets_through() {
 
     // The allowed station: a's plan request crosses to b.
     let mut up_a = up("a", &a, &prefixes[0]);
-    let a_open = wait_for(Duration::from_secs(60), || {
+    let a_open = poll_ps(Duration::from_secs(60), || {
         let ps = ps_b();
         bridge_station(&ps, "a")
             .is_some_and(|s| s["alive"] == true)
