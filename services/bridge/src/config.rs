@@ -395,7 +395,7 @@ impl BridgeConfig {
             };
             let snakes = snakes(&s.snakes, default_snake, &field)?;
             let topics = topics(&s.topics, &field)?;
-            check_actuation(s, &topics, &field, self.tls.is_some())?;
+            check_actuation(s, &topics, &field, self.tls.is_some(), self.mode)?;
             for topic in topics {
                 for &snake in &snakes {
                     claim(&mut seen, topic, snake, &field)?;
@@ -522,6 +522,7 @@ fn check_actuation(
     topics: &[Topic],
     field: &str,
     tls: bool,
+    mode: Mode,
 ) -> Result<(), ConfigError> {
     let mut any = false;
     for (k, t) in topics.iter().enumerate() {
@@ -544,6 +545,14 @@ fn check_actuation(
                 format!("{field}.from"),
                 format!(
                     "\"*\" cannot bring in {name:?}, which moves the snake: name the one station it comes from"
+                ),
+            ));
+        }
+        if mode == Mode::Client {
+            return Err(invalid(
+                f,
+                format!(
+                    "{name:?} moves the snake: a client receives it through the router, whose certificate is all it sees, so it cannot tell which station sent it; bridge it between peers"
                 ),
             ));
         }
@@ -846,7 +855,9 @@ impl Plan {
                 "key_exprs": [format!("srs/{station}/**"), station_token(station)]}),
             );
             let subject = match from {
-                Source::Station(s) if self.tls.is_some() => {
+                // A client sees only its router's certificate: there, the router's own access
+                // control is what binds a station to its keys.
+                Source::Station(s) if self.tls.is_some() && self.mode == Mode::Peer => {
                     subjects.push(json!({"id": format!("cn-{s}"), "cert_common_names": [s]}));
                     format!("cn-{s}")
                 }
@@ -1169,6 +1180,11 @@ snakes = ["8-9"]
             e.contains("in[0].topics[0]: \"path\" moves the snake: it comes in only over TLS"),
             "{e}"
         );
+        let client = format!(
+            "station = \"a\"\nmode = \"client\"\nconnect = [\"tls/10.0.0.2:7447\"]\n{tls}[auth]\nuser = \"a\"\npassword_file = \"p\"\n[[in]]\nfrom = \"b\"\ntopics = [\"command\"]\nallow_actuation = true\n"
+        );
+        let e = resolve(&client).unwrap_err().to_string();
+        assert!(e.contains("in[0].topics[0]: \"command\" moves the snake: a client receives it through the router"), "{e}");
         let e = resolve("station = \"a\"\nconnect = [\"tcp/127.0.0.1:1\"]\n")
             .unwrap_err()
             .to_string();
