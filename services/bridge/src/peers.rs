@@ -93,7 +93,17 @@ pub fn take() -> Vec<String> {
 /// Installs the subscriber: the log as every role writes it (RUST_LOG, default `info`), and the
 /// capture of Zenoh's refusals whatever RUST_LOG says.
 pub fn init_tracing(format: LogFormat) {
-    let filter = || EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    // Zenoh logs its whole configuration, password included, at debug when a session opens:
+    // that target stays at info whatever RUST_LOG asks.
+    let filter = || {
+        EnvFilter::try_from_default_env()
+            .unwrap_or_else(|_| EnvFilter::new("info"))
+            .add_directive(
+                "zenoh::api::session=info"
+                    .parse()
+                    .expect("a valid directive"),
+            )
+    };
     let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let fmt = tracing_subscriber::fmt::layer()
         .with_ansi(ansi)
