@@ -511,8 +511,18 @@ impl Requester {
     }
 }
 
+/// `srs ps --json` at the lowest CPU priority: the test's observer must not take the CPU from
+/// the station's roles (on 2 loaded cores a 250 ms stall of the sim trips its dead man).
+fn srs_ps(prefix: &str) -> std::process::Output {
+    let mut cmd = Command::new("nice");
+    cmd.args(["-n", "19"])
+        .arg(bin("srs"))
+        .args(["ps", "--json", "--prefix", prefix]);
+    run(&mut cmd, Duration::from_secs(30))
+}
+
 fn ps_json(prefix: &str) -> serde_json::Value {
-    let out = run(&mut srs(prefix, &["ps", "--json"]), Duration::from_secs(30));
+    let out = srs_ps(prefix);
     assert!(
         out.status.success(),
         "srs ps: {}",
@@ -523,7 +533,7 @@ fn ps_json(prefix: &str) -> serde_json::Value {
 
 /// `srs ps --json`, or null while nothing answers yet (the pipeline is starting).
 fn try_ps_json(prefix: &str) -> serde_json::Value {
-    let out = run(&mut srs(prefix, &["ps", "--json"]), Duration::from_secs(30));
+    let out = srs_ps(prefix);
     if !out.status.success() {
         return serde_json::Value::Null;
     }
@@ -824,14 +834,18 @@ depends_on = ["sensing"]
     // Once the lease has run out (polled; asserted no sooner than 1.5 leases after the cut), the
     // others have seen station a go and a misses b.
     let cut_seen = poll_ps(CUT - Duration::from_secs(1), || {
+        if now() - t_cut < SETTLE.as_secs_f64() {
+            return None;
+        }
+        // One `srs ps` a pass: a's only once c has seen a go.
         let ps_c = ps_json(&prefixes[2]);
-        let ps_a = ps_json(&prefixes[0]);
         let c_lost_a = bridge_station(&ps_c, "a").map(|s| s["alive"].clone())
             == Some(serde_json::json!(false));
-        (now() - t_cut >= SETTLE.as_secs_f64()
-            && c_lost_a
-            && role_state(&ps_a, "bridge") == "degraded")
-            .then_some((ps_c, ps_a))
+        if !c_lost_a {
+            return None;
+        }
+        let ps_a = ps_json(&prefixes[0]);
+        (role_state(&ps_a, "bridge") == "degraded").then_some((ps_c, ps_a))
     });
     let (ps_c_cut, ps_a_cut) =
         cut_seen.unwrap_or_else(|| (ps_json(&prefixes[2]), ps_json(&prefixes[0])));
