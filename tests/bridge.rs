@@ -289,6 +289,8 @@ struct Rec {
     t: f64,
     seq: u64,
     origin_ns: u64,
+    /// When the publisher sent it (its header stamp).
+    stamp_ns: u64,
     /// Per topic: request id (plan request, path, steering), `vented` (telemetry), enable (command).
     tag: u64,
 }
@@ -330,6 +332,7 @@ impl<M: Message> Poll for Watch<M> {
                 t: epoch.elapsed().as_secs_f64(),
                 seq: m.header().seq,
                 origin_ns: m.header().origin_ns,
+                stamp_ns: m.header().stamp_ns,
                 tag: (self.tag)(&m),
             });
         }
@@ -970,9 +973,26 @@ depends_on = ["sensing"]
         .filter(|(_, enable)| *enable != Some(0))
         .map(|(t, _)| *t)
         .collect();
+    // Where the time went, for the message: the longest pause between the controller's
+    // commands and between the sim's telemetry (send stamps) in the second before a vent.
+    let longest_pause = |st: &Stream, t: f64| {
+        let stamps: Vec<u64> = st
+            .recs
+            .iter()
+            .filter(|r| r.t > t - 1.0 && r.t <= t)
+            .map(|r| r.stamp_ns)
+            .collect();
+        stamps
+            .windows(2)
+            .map(|w| w[1].saturating_sub(w[0]) as f64 * 1e-6)
+            .fold(0.0, f64::max)
+    };
     assert!(
         dead_man.is_empty(),
-        "a's snake was vented by the dead man at {dead_man:?} s (cut {t_cut:.1}–{t_restore:.1})"
+        "a's snake was vented by the dead man at {dead_man:?} s (cut {t_cut:.1}–{t_restore:.1}); \
+         in the second before, the longest pause between commands sent was {:.0} ms, between telemetry samples {:.0} ms",
+        longest_pause(&commands, dead_man[0]),
+        longest_pause(&tel, dead_man[0])
     );
     let stopped_vents = vented.len();
 
