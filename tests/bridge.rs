@@ -1253,7 +1253,9 @@ fn refused_peers_show_in_srs_ps_and_the_allowed_one_gets_through() {
                 tls: None,
                 usrpwd: None,
             },
-            "InvalidContentType",
+            // rustls reads Zenoh's first bytes as a TLS record: InvalidContentType or
+            // UnknownProtocolVersion, depending on those bytes.
+            "received corrupt message",
         ),
         (
             "certificate of another CA",
