@@ -948,30 +948,14 @@ depends_on = ["sensing"]
         count_between(&commands, t_cut, t_restore) > 20,
         "a's controller stopped during the cut"
     );
-    // The sim vents 250 ms after the last enabled command: the dead man when commands stop
-    // coming (what a cut must not cause), but also when the controller stops the gait itself
-    // (stop_when_done: the tracker reported its path done or failed, e.g. path 2, planned from
-    // the scenario's start, far behind the snake). A vent counts only if the last command before
-    // it still had the gait enabled.
+    // The sim vents (its dead man) when no valid command came within 250 ms, whatever the
+    // command's enable: a cut must not cause that.
     let tel = s("a", Topic::Telemetry, 0);
-    let last_enable = |t: f64| {
-        commands
-            .recs
-            .iter()
-            .take_while(|c| c.t <= t)
-            .last()
-            .map(|c| c.tag)
-    };
-    let vented: Vec<(f64, Option<u64>)> = tel
+    let dead_man: Vec<f64> = tel
         .recs
         .iter()
         .filter(|r| r.t > path1.t + 1.0 && r.tag != 0)
-        .map(|r| (r.t, last_enable(r.t)))
-        .collect();
-    let dead_man: Vec<f64> = vented
-        .iter()
-        .filter(|(_, enable)| *enable != Some(0))
-        .map(|(t, _)| *t)
+        .map(|r| r.t)
         .collect();
     // Where the time went, for the message: the longest pause between the controller's
     // commands and between the sim's telemetry (send stamps) in the second before a vent.
@@ -994,7 +978,6 @@ depends_on = ["sensing"]
         longest_pause(&commands, dead_man[0]),
         longest_pause(&tel, dead_man[0])
     );
-    let stopped_vents = vented.len();
 
     // Nothing of snake 0 crossed during the cut; snake 1 went on between b and c.
     let c0 = s("c", Topic::State, 0);
@@ -1057,8 +1040,7 @@ depends_on = ["sensing"]
         "bridge e2e: bridges connected {connect_s:.2} s after ready; plan a→b→a {:.0} ms; \
          cut seen by c and a within {cut_seen_s:.2} s (lease {} ms); \
          after a {:.0} s cut, snake 0 back at c in {reconnect_s:.2} s, path 2 at a {:.2} s after the restore; \
-         {lost_in_cut} of snake 0's state lost at c during the cut; a's bridge dropped {} duplicate(s); \
-         {stopped_vents} vented telemetry sample(s) after the controller stopped the gait; test {:.1} s",
+         {lost_in_cut} of snake 0's state lost at c during the cut; a's bridge dropped {} duplicate(s); test {:.1} s",
         plan_round_trip_s * 1e3,
         LEASE.as_millis(),
         CUT.as_secs_f64(),
