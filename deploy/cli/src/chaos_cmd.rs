@@ -425,7 +425,7 @@ pub fn run(a: &ChaosArgs) -> Result<()> {
     let planned = planned_time_s(&a.nav)?;
     let base = a.nav.supervision.as_ref().unwrap_or(&pipeline.supervision);
     if let Err(why) = check_fits(a, &monkey.plan, planned, base) {
-        return Err(Outcome::usage(format!("srs chaos: {why}")).into());
+        return Err(Outcome::usage(format!("chaos: {why}")).into());
     }
     let (supervision, note) = supervision_for(&monkey.plan, base);
     println!("{note}");
