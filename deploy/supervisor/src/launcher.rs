@@ -3,7 +3,7 @@
 //! children that exit (policy, backoff, intensity limit → safe state), kills a ready role whose
 //! heartbeat falls silent, serves `srs ps|restart|stop|start|swap` over iceoryx2
 //! request-response, and on SIGINT/SIGTERM/SIGHUP/SIGQUIT stops the roles in reverse order and
-//! removes what they left in shared memory (DESIGN §7). A role that cannot be started (its
+//! removes what they left in shared memory (docs/supervision.md). A role that cannot be started (its
 //! binary gone or not executable mid-redeploy) is a failed restart like a crash: it never takes
 //! the supervisor or the other roles down.
 

@@ -1,4 +1,4 @@
-//! Runs a pipeline file (DESIGN §7): which binary serves each role, with what arguments, in what
+//! Runs a pipeline file (docs/supervision.md): which binary serves each role, with what arguments, in what
 //! order. [`pipeline`] is the file and its checks (pure); [`launcher`] runs it.
 
 pub mod launcher;

@@ -2,7 +2,7 @@
 //! serve it, chosen by the pipeline file: the ILC of paper §4 (Eq. 5, learning once per gait
 //! period) and the appendix's PID baseline (tracking a sinusoid at the control rate).
 //!
-//! Warm restart (DESIGN §7): a restarted ILC resumes from its predecessor's last command
+//! Warm restart (docs/supervision.md): a restarted ILC resumes from its predecessor's last command
 //! ([`Resume`]), read back from the command topic's history or from the [`Checkpoint`] the
 //! predecessor saved before each command.
 //!
@@ -595,12 +595,8 @@ pub fn decode_checkpoint(
         snake: ctx.snake,
         why,
     };
-    // The version first: another version may have other fields.
-    match value.get("version") {
-        Some(v) if v.as_u64() == Some(u64::from(CHECKPOINT_VERSION)) => {}
-        Some(v) => return Err(refused(ResumeError::Version(v.to_string()))),
-        None => return Err(refused(ResumeError::Version("missing".into()))),
-    }
+    srs_msgs::files::check_version(&value, CHECKPOINT_VERSION)
+        .map_err(|v| refused(ResumeError::Version(v)))?;
     let c: Checkpoint =
         serde_json::from_value(value).map_err(|e| refused(ResumeError::Format(e.to_string())))?;
     c.resume(ctx)

@@ -155,12 +155,7 @@ pub fn decode(value: serde_json::Value, run: &SimRun) -> Result<SimCheckpoint, C
         snake: run.snake,
         why,
     };
-    // The version first: another version may have other fields.
-    match value.get("version") {
-        Some(v) if v.as_u64() == Some(u64::from(VERSION)) => {}
-        Some(v) => return Err(refused(Refusal::Version(v.to_string()))),
-        None => return Err(refused(Refusal::Version("missing".into()))),
-    }
+    srs_msgs::files::check_version(&value, VERSION).map_err(|v| refused(Refusal::Version(v)))?;
     let c: SimCheckpoint =
         serde_json::from_value(value).map_err(|e| refused(Refusal::Format(e.to_string())))?;
     c.validate(run)?;

@@ -380,12 +380,8 @@ pub fn decode_checkpoint(
         snake: ctx.snake,
         why,
     };
-    // The version first: another version may have other fields.
-    match value.get("version") {
-        Some(v) if v.as_u64() == Some(u64::from(CHECKPOINT_VERSION)) => {}
-        Some(v) => return Err(refused(Refusal::Version(v.to_string()))),
-        None => return Err(refused(Refusal::Version("missing".into()))),
-    }
+    srs_msgs::files::check_version(&value, CHECKPOINT_VERSION)
+        .map_err(|v| refused(Refusal::Version(v)))?;
     let c: Checkpoint =
         serde_json::from_value(value).map_err(|e| refused(Refusal::Format(e.to_string())))?;
     c.validate(ctx)?;

@@ -134,6 +134,17 @@ impl std::fmt::Display for FileId {
     }
 }
 
+/// Whether the JSON object `value` says `"version": expected`; otherwise the version it has
+/// (`"missing"` when none), for the refusal. A versioned file is checked for its version before
+/// its fields are parsed: another version may have other fields.
+pub fn check_version(value: &serde_json::Value, expected: u32) -> Result<(), String> {
+    match value.get("version") {
+        Some(v) if v.as_u64() == Some(u64::from(expected)) => Ok(()),
+        Some(v) => Err(v.to_string()),
+        None => Err("missing".into()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
