@@ -2,7 +2,7 @@
 //! serve it, chosen by the pipeline file: the ILC of paper §4 (Eq. 5, learning once per gait
 //! period) and the appendix's PID baseline (tracking a sinusoid at the control rate).
 //!
-//! Warm restart (docs/supervision.md): a restarted ILC resumes from its predecessor's last command
+//! Warm restart (docs/run-state.md): a restarted ILC resumes from its predecessor's last command
 //! ([`Resume`]), read back from the command topic's history or from the [`Checkpoint`] the
 //! predecessor saved before each command.
 //!

@@ -1,6 +1,6 @@
 //! The shell shared by `srs-ilc` and `srs-pid`: same inputs, same output.
 //!
-//! Warm restart of the ILC (docs/supervision.md): before its own publisher exists, a starting controller
+//! Warm restart of the ILC (docs/run-state.md): before its own publisher exists, a starting controller
 //! looks for its predecessor's last command, first on the command topic (history 1, delivered
 //! only while that predecessor still runs and sends, as in a swap), then in the checkpoint the
 //! predecessor saved before each command (after a crash). It resumes from either if it is an
