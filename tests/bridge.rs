@@ -60,17 +60,8 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
 
 /// Polls `f` every [`PS_EVERY`] until it returns `Some` or `timeout` passes: for conditions read
 /// through `srs ps`, which cost a process each.
-fn poll_ps<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
-    let end = Instant::now() + timeout;
-    loop {
-        if let Some(v) = f() {
-            return Some(v);
-        }
-        if Instant::now() > end {
-            return None;
-        }
-        std::thread::sleep(PS_EVERY);
-    }
+fn poll_ps<T>(timeout: Duration, f: impl FnMut() -> Option<T>) -> Option<T> {
+    wait_every(PS_EVERY, timeout, f)
 }
 
 /// `ip ARGS`, its stderr on failure.

@@ -355,8 +355,17 @@ pub fn ready_pids(prefix: &str) -> Option<Vec<u32>> {
         .collect()
 }
 
-/// Polls `f` until it returns `Some` or the timeout passes.
-pub fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
+/// Polls `f` every 100 ms until it returns `Some` or the timeout passes.
+pub fn wait_for<T>(timeout: Duration, f: impl FnMut() -> Option<T>) -> Option<T> {
+    wait_every(Duration::from_millis(100), timeout, f)
+}
+
+/// Polls `f` every `period` until it returns `Some` or the timeout passes.
+pub fn wait_every<T>(
+    period: Duration,
+    timeout: Duration,
+    mut f: impl FnMut() -> Option<T>,
+) -> Option<T> {
     let end = Instant::now() + timeout;
     loop {
         if let Some(v) = f() {
@@ -365,6 +374,6 @@ pub fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Optio
         if Instant::now() > end {
             return None;
         }
-        std::thread::sleep(Duration::from_millis(100));
+        std::thread::sleep(period);
     }
 }
