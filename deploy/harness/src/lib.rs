@@ -1,3 +1,5 @@
 //! The engines behind the `srs` command line, as a library: what the CLI runs (a load test, a
 //! navigation run and its score, a fault plan) lives here so it can be called and tested without
 //! parsing arguments or printing. The CLI parses, calls, prints and plots.
+
+pub mod loadtest;

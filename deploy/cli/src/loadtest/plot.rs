@@ -1,12 +1,11 @@
 //! The charts of `latency.svg`: latency against snakes, against payload size, or the
 //! percentile spectrum of each step.
 
-use super::print::us;
-use super::report::{Report, StepResult};
-use super::{Spec, bytes};
 use crate::plot::PALETTE;
 use anyhow::{Result, anyhow};
 use plotters::prelude::*;
+use srs_harness::loadtest::goals::us;
+use srs_harness::loadtest::{Report, Spec, StepResult, bytes};
 use srs_loadgen::Percentiles;
 use std::path::Path;
 
@@ -319,7 +318,7 @@ pub(super) fn plot(path: &Path, r: &Report) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::loadtest::fixtures::report;
+    use srs_harness::loadtest::fixtures::report;
 
     #[test]
     fn figures_follow_what_varies() {

@@ -1,25 +1,9 @@
-//! Message accounting: what the senders sent against what the receivers counted, per topic;
-//! the telemetry origins through the chain; the ratios to the baseline and the budget.
+//! Message accounting: what the senders sent against what the receivers counted, per topic,
+//! and the telemetry origins through the chain (pure: from the processes' reports).
 
-use super::report::{PipelineResult, RawResult};
+use super::report::{Origins, TopicAccount, Totals};
 use anyhow::{Context, Result};
-use serde::Serialize;
 use srs_loadgen::report::{Received, Sent, SourceReport};
-
-/// Sent and received messages of one topic, matched.
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct TopicAccount {
-    pub topic: String,
-    pub sent: u64,
-    pub received: u64,
-    pub lost: u64,
-    pub duplicated: u64,
-    pub out_of_order: u64,
-    pub publishers: u64,
-    pub corrupt: u64,
-    /// sent − distinct received − never received: 0 when every message is accounted for.
-    pub unaccounted: i64,
-}
 
 /// Matches what senders sent with what receivers counted, by topic.
 pub(super) fn account(sent: &[Sent], received: &[Received]) -> Vec<TopicAccount> {
@@ -57,20 +41,8 @@ pub(super) fn account(sent: &[Sent], received: &[Received]) -> Vec<TopicAccount>
         .collect()
 }
 
-/// Totals over topics.
-#[derive(Debug, Clone, Default, Serialize, PartialEq)]
-pub struct Totals {
-    pub topics: usize,
-    pub sent: u64,
-    pub received: u64,
-    pub lost: u64,
-    pub duplicated: u64,
-    pub out_of_order: u64,
-    pub corrupt: u64,
-    pub unaccounted: i64,
-}
-
-pub(super) fn totals(a: &[TopicAccount]) -> Totals {
+/// Sums the accounts of `a`.
+pub fn totals(a: &[TopicAccount]) -> Totals {
     a.iter().fold(
         Totals {
             topics: a.len(),
@@ -87,32 +59,6 @@ pub(super) fn totals(a: &[TopicAccount]) -> Totals {
             t
         },
     )
-}
-
-/// Telemetry origins through the chain, over every snake.
-#[derive(Debug, Clone, Default, Serialize, PartialEq)]
-pub struct Origins {
-    /// Telemetry samples sent.
-    pub sent: u64,
-    /// Distinct origins seen in states at the link's tap (station chain).
-    pub in_states: Option<u64>,
-    /// Origins answered by a command: the first command of each, what `end_to_end` counts.
-    pub answered: u64,
-    /// sent − answered: lost on the way (counted on the topics), or passed over.
-    pub unanswered: u64,
-    /// Station chain: origins that reached a state but got no command of their own (in_states −
-    /// answered). The PID drains every state that waits and commands once, for the newest: a
-    /// state that queued behind another is superseded, not lost (the newest one's end to end
-    /// holds the wait). A state lost in the PID's own buffer looks the same from outside.
-    pub passed_over: Option<u64>,
-    /// Commands that answered no new origin: `repeated` + `foreign`.
-    pub tick_commands: u64,
-    /// Commands repeating an origin already answered (a controller's command-rate tick).
-    pub repeated: u64,
-    /// Commands with no origin the link sent (ticks before the controller's first state).
-    pub foreign: u64,
-    /// Station chain: states or first commands the tap could not match by origin (not timed).
-    pub unmatched: u64,
 }
 
 /// Sent and received of a station-chain step. Sensing and srs-pid report no counts, so: the
@@ -174,96 +120,10 @@ pub(super) fn origins(src: &SourceReport) -> Origins {
     }
 }
 
-/// Pipeline ÷ raw at p50 and p99; `None` where raw is missing or zero.
-#[derive(Debug, Clone, Copy, Serialize, Default)]
-pub struct Ratios {
-    /// Source → relay, both from the intended send time.
-    pub source_to_relay_p50: Option<f64>,
-    pub source_to_relay_p99: Option<f64>,
-    /// Source → relay, both from the publish stamp.
-    pub source_to_relay_transport_p50: Option<f64>,
-    pub source_to_relay_transport_p99: Option<f64>,
-    /// Relay → sink (from the relay's publish stamp) ÷ raw from the publish stamp.
-    pub relay_to_sink_p50: Option<f64>,
-    pub relay_to_sink_p99: Option<f64>,
-}
-
-fn ratio(a: f64, b: f64) -> Option<f64> {
-    (b > 0.0 && a.is_finite()).then(|| a / b)
-}
-
-/// The echo chain's hops against the baseline's one; `None` for the station chain, whose hops
-/// hold a role's work besides the transport (no like to compare with).
-pub(super) fn ratios(p: &PipelineResult, r: &RawResult) -> Option<Ratios> {
-    let (sr, srt) = (
-        p.source_to_relay.as_ref()?,
-        p.source_to_relay_transport.as_ref()?,
-    );
-    Some(Ratios {
-        source_to_relay_p50: ratio(sr.p50_us, r.hop.p50_us),
-        source_to_relay_p99: ratio(sr.p99_us, r.hop.p99_us),
-        source_to_relay_transport_p50: ratio(srt.p50_us, r.hop_transport.p50_us),
-        source_to_relay_transport_p99: ratio(srt.p99_us, r.hop_transport.p99_us),
-        relay_to_sink_p50: ratio(p.relay_to_sink.p50_us, r.hop_transport.p50_us),
-        relay_to_sink_p99: ratio(p.relay_to_sink.p99_us, r.hop_transport.p99_us),
-    })
-}
-
-/// Whether a step stayed within the sweep's budget.
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct Budget {
-    pub p99_limit_us: f64,
-    pub held: bool,
-    /// Why not, when it did not.
-    pub reason: Option<String>,
-    /// The raw baseline of the same step broke it alone (loss, or one hop over the whole
-    /// budget): the machine or iceoryx2 itself, not the runtime, was the limit then.
-    pub baseline_broke: bool,
-}
-
-/// Whether the baseline alone broke the budget (see [`Budget::baseline_broke`]).
-pub(super) fn baseline_broke(raw: Option<&RawResult>, limit_us: f64) -> bool {
-    raw.is_some_and(|r| r.totals.lost > 0 || r.totals.unaccounted != 0 || r.hop.p99_us > limit_us)
-}
-
-pub(super) fn budget(p: Option<&PipelineResult>, error: Option<&str>, limit_us: f64) -> Budget {
-    let reason = match (p, error) {
-        (_, Some(e)) => Some(format!("the run failed: {e}")),
-        (None, None) => Some("no pipeline result".into()),
-        (Some(p), None) => {
-            let t = &p.totals;
-            if t.lost > 0 || t.unaccounted != 0 {
-                Some(format!(
-                    "loss: {} lost, {} unaccounted of {} sent",
-                    t.lost, t.unaccounted, t.sent
-                ))
-            } else if p.end_to_end.count == 0 {
-                Some("no command came back".into())
-            } else if p.end_to_end.p99_us > limit_us {
-                Some(format!(
-                    "p99 end to end {:.0} µs > {limit_us:.0} µs",
-                    p.end_to_end.p99_us
-                ))
-            } else {
-                None
-            }
-        }
-    };
-    Budget {
-        p99_limit_us: limit_us,
-        held: reason.is_none(),
-        reason,
-        baseline_broke: false,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::loadtest::Chain;
-    use crate::loadtest::fixtures::{pct, pipeline, raw_result, report};
-    use crate::loadtest::print::step_line;
-    use crate::loadtest::report::StepResult;
+    use crate::loadtest::fixtures::pct;
     use srs_loadgen::report::Usage;
 
     #[test]
@@ -315,45 +175,6 @@ mod tests {
         // A topic nobody received: everything it sent is unaccounted.
         let a = account(&sent[..1], &[]);
         assert_eq!(a[0].unaccounted, 10);
-    }
-
-    #[test]
-    fn budget_breaks_on_latency_loss_or_failure() {
-        assert!(budget(Some(&pipeline(4_000.0, 0)), None, 5_000.0).held);
-        let b = budget(Some(&pipeline(6_000.0, 0)), None, 5_000.0);
-        assert!(!b.held && b.reason.unwrap().contains("p99"));
-        let b = budget(Some(&pipeline(100.0, 1)), None, 5_000.0);
-        assert!(!b.held && b.reason.unwrap().contains("loss"));
-        assert!(!budget(None, Some("boom"), 5_000.0).held);
-        let mut raw = raw_result();
-        assert!(!baseline_broke(Some(&raw), 5_000.0));
-        raw.hop.p99_us = 6_000.0;
-        assert!(baseline_broke(Some(&raw), 5_000.0));
-        raw.hop.p99_us = 10.0;
-        raw.totals.lost = 1;
-        assert!(baseline_broke(Some(&raw), 5_000.0));
-        assert!(!baseline_broke(None, 5_000.0));
-    }
-
-    #[test]
-    fn ratios_compare_like_with_like() {
-        let raw = raw_result();
-        let r = ratios(&pipeline(100.0, 0), &raw).unwrap();
-        assert_eq!(r.source_to_relay_p50, Some(2.0));
-        assert_eq!(r.source_to_relay_p99, Some(2.0));
-        assert_eq!(r.source_to_relay_transport_p50, Some(2.0));
-        assert_eq!(r.relay_to_sink_p99, Some(2.0));
-        assert_eq!(ratio(1.0, 0.0), None);
-        // The station chain's hops hold a role's work: nothing to compare with.
-        let station = PipelineResult {
-            chain: Chain::Station,
-            source_to_relay: None,
-            source_to_relay_transport: None,
-            intended_to_state: Some(pct(30.0, 90.0)),
-            ..pipeline(100.0, 0)
-        };
-        assert!(ratios(&station, &raw).is_none());
-        assert_eq!(station.first_hop().map(|p| p.p99_us), Some(90.0));
     }
 
     fn source_report() -> SourceReport {
@@ -473,20 +294,5 @@ mod tests {
         let mut no_tap = src;
         no_tap.tap = None;
         assert!(station_accounts(&no_tap).is_err());
-    }
-
-    #[test]
-    fn a_sample_passed_over_is_no_loss() {
-        let mut p = pipeline(100.0, 0);
-        p.origins.unanswered = 2;
-        p.origins.passed_over = Some(2);
-        assert!(budget(Some(&p), None, 5_000.0).held);
-        assert!(
-            step_line(&StepResult {
-                pipeline: Some(p),
-                ..report(&[(1, 224)], false).steps.remove(0)
-            })
-            .contains("2 passed over")
-        );
     }
 }

@@ -1,14 +1,178 @@
-//! What `report.json` holds: the results of every step and sweep, the provenance of the run,
-//! its settings and the goals.
+//! What `report.json` holds, every type of it in one place: the configuration of a step
+//! ([`Spec`]), the results of every step and sweep with their accounting, processes, ratios and
+//! budget, the provenance of the run, its settings and the goals.
 
-use super::account::{Budget, Origins, Ratios, TopicAccount, Totals};
-use super::procs::ProcessReport;
-use super::{Chain, Spec, loadavg, wait_str};
 use serde::Serialize;
 use srs_loadgen::Percentiles;
+use srs_loadgen::payload::TELEMETRY_BYTES;
+use srs_loadgen::report::Usage;
 use srs_runtime::WaitMode;
-use std::path::Path;
-use std::process::{Command, Stdio};
+
+/// What answers the link's telemetry with commands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Chain {
+    /// `srs-loadgen echo`: one relay for every snake, a command per sample, no work.
+    Echo,
+    /// The real roles per snake: `srs-sensing` (telemetry → state) and `srs-pid`.
+    Station,
+}
+
+impl Chain {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Chain::Echo => "echo",
+            Chain::Station => "station",
+        }
+    }
+}
+
+/// One configuration to measure.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Spec {
+    pub snakes: u16,
+    pub rate_hz: f64,
+    pub payload_bytes: usize,
+    #[serde(serialize_with = "wait_str")]
+    pub wait: WaitMode,
+    pub chain: Chain,
+}
+
+fn wait_str<S: serde::Serializer>(w: &WaitMode, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(w.as_str())
+}
+
+impl Spec {
+    /// `2 snakes × 60 Hz, 224 B (Telemetry), event, echo chain`.
+    pub fn label(&self) -> String {
+        format!(
+            "{} snake{} × {} Hz, {}, {}, {} chain",
+            self.snakes,
+            if self.snakes == 1 { "" } else { "s" },
+            self.rate_hz,
+            bytes(self.payload_bytes),
+            self.wait.as_str(),
+            self.chain.as_str()
+        )
+    }
+    /// The directory of step `k` under `runs/`.
+    pub fn dir_name(&self, k: usize) -> String {
+        format!(
+            "{k:02}-n{}-{}hz-{}b-{}-{}",
+            self.snakes,
+            self.rate_hz,
+            self.payload_bytes,
+            self.wait.as_str(),
+            self.chain.as_str()
+        )
+    }
+}
+
+/// A payload size as read: `224 B (Telemetry)`, `4 KiB`, `1 MiB`.
+pub fn bytes(b: usize) -> String {
+    match b {
+        _ if b == TELEMETRY_BYTES => format!("{b} B (Telemetry)"),
+        _ if b >= 1 << 20 && b.is_multiple_of(1 << 20) => format!("{} MiB", b >> 20),
+        _ if b >= 1 << 10 && b.is_multiple_of(1 << 10) => format!("{} KiB", b >> 10),
+        _ => format!("{b} B"),
+    }
+}
+
+/// Sent and received messages of one topic, matched.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct TopicAccount {
+    pub topic: String,
+    pub sent: u64,
+    pub received: u64,
+    pub lost: u64,
+    pub duplicated: u64,
+    pub out_of_order: u64,
+    pub publishers: u64,
+    pub corrupt: u64,
+    /// sent − distinct received − never received: 0 when every message is accounted for.
+    pub unaccounted: i64,
+}
+
+/// Totals over topics.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct Totals {
+    pub topics: usize,
+    pub sent: u64,
+    pub received: u64,
+    pub lost: u64,
+    pub duplicated: u64,
+    pub out_of_order: u64,
+    pub corrupt: u64,
+    pub unaccounted: i64,
+}
+
+/// Telemetry origins through the chain, over every snake.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct Origins {
+    /// Telemetry samples sent.
+    pub sent: u64,
+    /// Distinct origins seen in states at the link's tap (station chain).
+    pub in_states: Option<u64>,
+    /// Origins answered by a command: the first command of each, what `end_to_end` counts.
+    pub answered: u64,
+    /// sent − answered: lost on the way (counted on the topics), or passed over.
+    pub unanswered: u64,
+    /// Station chain: origins that reached a state but got no command of their own (in_states −
+    /// answered). The PID drains every state that waits and commands once, for the newest: a
+    /// state that queued behind another is superseded, not lost (the newest one's end to end
+    /// holds the wait). A state lost in the PID's own buffer looks the same from outside.
+    pub passed_over: Option<u64>,
+    /// Commands that answered no new origin: `repeated` + `foreign`.
+    pub tick_commands: u64,
+    /// Commands repeating an origin already answered (a controller's command-rate tick).
+    pub repeated: u64,
+    /// Commands with no origin the link sent (ticks before the controller's first state).
+    pub foreign: u64,
+    /// Station chain: states or first commands the tap could not match by origin (not timed).
+    pub unmatched: u64,
+}
+
+/// Pipeline ÷ raw at p50 and p99; `None` where raw is missing or zero.
+#[derive(Debug, Clone, Copy, Serialize, Default)]
+pub struct Ratios {
+    /// Source → relay, both from the intended send time.
+    pub source_to_relay_p50: Option<f64>,
+    pub source_to_relay_p99: Option<f64>,
+    /// Source → relay, both from the publish stamp.
+    pub source_to_relay_transport_p50: Option<f64>,
+    pub source_to_relay_transport_p99: Option<f64>,
+    /// Relay → sink (from the relay's publish stamp) ÷ raw from the publish stamp.
+    pub relay_to_sink_p50: Option<f64>,
+    pub relay_to_sink_p99: Option<f64>,
+}
+
+/// Whether a step stayed within the sweep's budget.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Budget {
+    pub p99_limit_us: f64,
+    pub held: bool,
+    /// Why not, when it did not.
+    pub reason: Option<String>,
+    /// The raw baseline of the same step broke it alone (loss, or one hop over the whole
+    /// budget): the machine or iceoryx2 itself, not the runtime, was the limit then.
+    pub baseline_broke: bool,
+}
+
+/// CPU and memory of one process over a run.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProcessReport {
+    pub name: String,
+    pub pid: u32,
+    /// CPU time (user + system) at the last look, s since the process started.
+    pub cpu_s: f64,
+    /// CPU time within the load window over the window's wall time, % of one core.
+    pub cpu_pct: Option<f64>,
+    /// Peak resident set (VmHWM) of the process, KiB; for a thread, of `srs` as a whole.
+    pub peak_rss_kib: u64,
+    pub samples: usize,
+    /// getrusage at the process's own end, when it reported one.
+    pub self_reported: Option<Usage>,
+}
 
 #[derive(Debug, Clone, Serialize)]
 pub struct RawResult {
@@ -59,21 +223,21 @@ pub struct PipelineResult {
 
 impl PipelineResult {
     /// The first hop, from the intended send time: to the relay, or to the state at the tap.
-    pub(super) fn first_hop(&self) -> Option<&Percentiles> {
+    pub fn first_hop(&self) -> Option<&Percentiles> {
         self.source_to_relay
             .as_ref()
             .or(self.intended_to_state.as_ref())
     }
 
     /// The first hop from the link's publish time: to the relay, or to the state published.
-    pub(super) fn first_hop_published(&self) -> Option<&Percentiles> {
+    pub fn first_hop_published(&self) -> Option<&Percentiles> {
         self.source_to_relay_transport
             .as_ref()
             .or(self.link_to_sensing.as_ref())
     }
 
     /// The hops in order, named for the chain that ran.
-    pub(super) fn hops(&self) -> Vec<(&'static str, &Percentiles)> {
+    pub fn hops(&self) -> Vec<(&'static str, &Percentiles)> {
         let named = [
             ("source → relay (from intended)", &self.source_to_relay),
             (
@@ -105,7 +269,7 @@ impl PipelineResult {
     }
 
     /// CPU of the controller chain (every process but the link and the supervisor), % of a core.
-    pub(super) fn chain_cpu_pct(&self) -> Option<f64> {
+    pub fn chain_cpu_pct(&self) -> Option<f64> {
         let v: Vec<f64> = self
             .processes
             .iter()
@@ -172,69 +336,6 @@ pub struct Provenance {
     pub command: String,
     pub loadavg_start: Option<f64>,
     pub loadavg_end: Option<f64>,
-}
-
-fn git(repo: &Path, args: &[&str]) -> Option<String> {
-    let out = Command::new("git")
-        .arg("-C")
-        .arg(repo)
-        .args(args)
-        .stderr(Stdio::null())
-        .output()
-        .ok()?;
-    out.status
-        .success()
-        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_owned())
-}
-
-fn kernel() -> Option<String> {
-    // SAFETY: uname fills the struct we own.
-    let mut u: libc::utsname = unsafe { core::mem::zeroed() };
-    if unsafe { libc::uname(&mut u) } != 0 {
-        return None;
-    }
-    let s = |f: &[libc::c_char]| {
-        let b: Vec<u8> = f
-            .iter()
-            .take_while(|&&c| c != 0)
-            .map(|&c| c as u8)
-            .collect();
-        String::from_utf8_lossy(&b).into_owned()
-    };
-    Some(format!(
-        "{} {} {} {}",
-        s(&u.sysname),
-        s(&u.release),
-        s(&u.version),
-        s(&u.machine)
-    ))
-}
-
-pub(super) fn provenance(repo: &Path) -> Provenance {
-    Provenance {
-        git_revision: git(repo, &["rev-parse", "HEAD"]),
-        git_dirty: git(repo, &["status", "--porcelain", "--untracked-files=no"])
-            .map(|s| !s.is_empty()),
-        build_profile: if cfg!(debug_assertions) {
-            "debug"
-        } else {
-            "release"
-        },
-        srs_version: env!("CARGO_PKG_VERSION"),
-        cpu_model: std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|t| {
-            t.lines()
-                .find_map(|l| l.strip_prefix("model name")?.split_once(':'))
-                .map(|(_, v)| v.trim().to_owned())
-        }),
-        cpus: std::thread::available_parallelism().map_or(1, |n| n.get()),
-        kernel: kernel(),
-        started_unix_s: std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs()),
-        command: std::env::args().collect::<Vec<_>>().join(" "),
-        loadavg_start: loadavg(),
-        loadavg_end: None,
-    }
 }
 
 #[derive(Debug, Clone, Serialize)]

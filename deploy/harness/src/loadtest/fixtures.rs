@@ -1,13 +1,18 @@
-//! Results to test with, shared by the tests of the files.
+//! Results to test with, for the tests of the engine and of what prints and plots its report
+//! (feature `fixtures`).
 
-use super::account::{Origins, TopicAccount, Totals, budget, totals};
-use super::report::{PipelineResult, RawResult, Report, Settings, StepResult, provenance};
-use super::{Chain, Spec};
+use super::account::totals;
+use super::provenance::provenance;
+use super::report::{
+    Chain, Origins, PipelineResult, RawResult, Report, Settings, Spec, StepResult, TopicAccount,
+    Totals,
+};
+use super::verdict::budget;
 use srs_loadgen::Percentiles;
 use srs_runtime::WaitMode;
 use std::path::Path;
 
-pub(super) fn pct(p50: f64, p99: f64) -> Percentiles {
+pub fn pct(p50: f64, p99: f64) -> Percentiles {
     Percentiles {
         count: 100,
         mean_us: p50,
@@ -20,7 +25,7 @@ pub(super) fn pct(p50: f64, p99: f64) -> Percentiles {
     }
 }
 
-pub(super) fn pipeline(e2e_p99: f64, lost: u64) -> PipelineResult {
+pub fn pipeline(e2e_p99: f64, lost: u64) -> PipelineResult {
     let topics = vec![TopicAccount {
         topic: "srs/0/telemetry".into(),
         sent: 100,
@@ -58,7 +63,7 @@ pub(super) fn pipeline(e2e_p99: f64, lost: u64) -> PipelineResult {
     }
 }
 
-pub(super) fn raw_result() -> RawResult {
+pub fn raw_result() -> RawResult {
     RawResult {
         hop: pct(10.0, 30.0),
         hop_transport: pct(5.0, 20.0),
@@ -71,7 +76,7 @@ pub(super) fn raw_result() -> RawResult {
     }
 }
 
-pub(super) fn report(specs: &[(u16, usize)], sweep: bool) -> Report {
+pub fn report(specs: &[(u16, usize)], sweep: bool) -> Report {
     let steps = specs
         .iter()
         .enumerate()

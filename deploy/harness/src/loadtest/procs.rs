@@ -1,7 +1,7 @@
 //! CPU time and memory of the processes of a run, sampled from /proc.
 
+use super::report::ProcessReport;
 use serde::Serialize;
-use srs_loadgen::report::Usage;
 use srs_msgs::Heartbeat;
 use srs_runtime::now_ns;
 
@@ -55,22 +55,6 @@ struct Watched {
 pub(super) struct Watch {
     procs: Vec<Watched>,
     ticks: f64,
-}
-
-/// CPU and memory of one process over a run.
-#[derive(Debug, Clone, Serialize)]
-pub struct ProcessReport {
-    pub name: String,
-    pub pid: u32,
-    /// CPU time (user + system) at the last look, s since the process started.
-    pub cpu_s: f64,
-    /// CPU time within the load window over the window's wall time, % of one core.
-    pub cpu_pct: Option<f64>,
-    /// Peak resident set (VmHWM) of the process, KiB; for a thread, of `srs` as a whole.
-    pub peak_rss_kib: u64,
-    pub samples: usize,
-    /// getrusage at the process's own end, when it reported one.
-    pub self_reported: Option<Usage>,
 }
 
 impl Watch {
@@ -181,6 +165,25 @@ mod tests {
         assert_eq!(status_kib(status, "VmHWM"), Some(4321));
         assert_eq!(status_kib(status, "VmRSS"), Some(1234));
         assert_eq!(status_kib(status, "VmSwap"), None);
+    }
+
+    fn heartbeat(role: &str, implementation: &str, snake: u16) -> Heartbeat {
+        use srs_msgs::{FixedStr, Message};
+        let mut hb = Heartbeat::zeroed();
+        hb.role = FixedStr::new_marked(role);
+        hb.implementation = FixedStr::new_marked(implementation);
+        hb.header.snake = snake;
+        hb
+    }
+
+    #[test]
+    fn processes_are_named_by_role_and_snake() {
+        let name = |r, i, k| process_name(&heartbeat(r, i, k));
+        assert_eq!(name("link", "loadgen", 0).unwrap(), "link (source)");
+        assert_eq!(name("controller", "echo", 0).unwrap(), "controller (echo)");
+        assert_eq!(name("sensing", "sensing", 3).unwrap(), "sensing 3");
+        assert_eq!(name("controller", "pid", 3).unwrap(), "controller (pid) 3");
+        assert_eq!(name("supervisor", "launcher", 0), None);
     }
 
     #[test]
