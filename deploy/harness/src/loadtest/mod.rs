@@ -40,11 +40,13 @@
 //! - `verdict.rs`: the ratios to the baseline, the budget, the run's miss (pure);
 //! - `goals.rs`: the goals as data and their evaluation (pure);
 //! - `station.rs`: the station chain's pipeline, generated from its template per snake;
+//! - `charts.rs`: the charts of `latency.svg` as data (pure);
 //! - `tables.rs`: the rows of the printed tables, grouped by kind (pure);
 //! - `report.rs`: every type of `report.json`; `provenance.rs`: where the run was made.
 //! - `fixtures.rs` (tests, feature `fixtures`): results to test with.
 
 mod account;
+pub mod charts;
 #[cfg(any(test, feature = "fixtures"))]
 pub mod fixtures;
 pub mod goals;
