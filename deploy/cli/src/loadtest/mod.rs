@@ -190,17 +190,12 @@ impl Host for Cli {
     fn write(&self, path: &Path, text: &str) -> Result<()> {
         crate::outfile::write(path, text)
     }
-    fn exited_role(&self, prefix: &str) -> Option<String> {
+    fn ps(&self, prefix: &str) -> Option<String> {
         let live = crate::live::LiveArgs {
             prefix: prefix.to_owned(),
             snake: 0,
         };
-        let text = crate::control_cmd::call(&live, srs_msgs::ControlOp::Ps, "", "").ok()?;
-        let ps: serde_json::Value = serde_json::from_str(&text).ok()?;
-        ps["roles"].as_array()?.iter().find_map(|r| {
-            matches!(r["state"].as_str(), Some("exited" | "failed"))
-                .then(|| r["role"].as_str().unwrap_or("?").to_owned())
-        })
+        crate::control_cmd::call(&live, srs_msgs::ControlOp::Ps, "", "").ok()
     }
 }
 

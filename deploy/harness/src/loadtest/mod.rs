@@ -123,6 +123,6 @@ pub trait Host {
     fn retrying(&self, attempt: u32, of: u32);
     /// Writes a file of the run whole (a station step's generated pipeline).
     fn write(&self, path: &Path, text: &str) -> Result<()>;
-    /// A role the supervisor of `prefix` reports exited or failed (`srs ps`), if any.
-    fn exited_role(&self, prefix: &str) -> Option<String>;
+    /// What the supervisor of `prefix` answers to `srs ps` (JSON), if it answers.
+    fn ps(&self, prefix: &str) -> Option<String>;
 }

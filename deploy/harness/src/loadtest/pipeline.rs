@@ -201,7 +201,7 @@ fn watch_pipeline(
         if Instant::now() >= next_ps {
             // A role that died before its first heartbeat is known only to the supervisor.
             next_ps = Instant::now() + Duration::from_secs(1);
-            if let Some(role) = env.host.exited_role(prefix)
+            if let Some(role) = env.host.ps(prefix).as_deref().and_then(exited_role)
                 && !source_report.is_file()
             {
                 bail!("role {role} exited before the link reported; see its log above");
@@ -214,5 +214,35 @@ fn watch_pipeline(
             );
         }
         std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// A role that `srs ps` (its JSON) shows exited or given up, if any.
+fn exited_role(ps: &str) -> Option<String> {
+    let ps: serde_json::Value = serde_json::from_str(ps).ok()?;
+    ps["roles"].as_array()?.iter().find_map(|r| {
+        matches!(r["state"].as_str(), Some("exited" | "failed"))
+            .then(|| r["role"].as_str().unwrap_or("?").to_owned())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_exited_role_is_found_in_ps() {
+        let ps = r#"{"roles": [{"role": "link", "state": "running"},
+                               {"role": "sensing-1", "state": "exited"}]}"#;
+        assert_eq!(exited_role(ps).as_deref(), Some("sensing-1"));
+        assert_eq!(
+            exited_role(r#"{"roles": [{"role": "x", "state": "failed"}]}"#).as_deref(),
+            Some("x")
+        );
+        assert_eq!(
+            exited_role(r#"{"roles": [{"role": "link", "state": "running"}]}"#),
+            None
+        );
+        assert_eq!(exited_role("not json"), None);
     }
 }
