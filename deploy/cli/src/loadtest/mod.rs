@@ -281,4 +281,39 @@ mod tests {
         assert_eq!(bytes(224), "224 B (Telemetry)");
         assert_eq!(bytes(4096), "4 KiB");
     }
+
+    #[test]
+    fn the_flags_become_the_request() {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            a: LoadArgs,
+        }
+        let parse = |args: &[&str]| {
+            let cli = <Cli as clap::Parser>::try_parse_from([&["srs"], args].concat()).unwrap();
+            request(&cli.a).unwrap()
+        };
+        let r = parse(&[]);
+        assert_eq!((r.snakes, r.duration_s, r.raw_baseline), (1, 5.0, true));
+        assert_eq!(
+            (r.chains, r.waits),
+            (vec![Chain::Echo], vec![WaitMode::Event])
+        );
+        assert!(r.prefix.starts_with("lt_") && r.out == Path::new("out/loadtest"));
+        assert!(r.pipeline.ends_with("deploy/pipelines/loadtest.toml"));
+        let r = parse(&[
+            "--no-raw",
+            "--chain",
+            "echo,station",
+            "--rate",
+            "60,1000",
+            "--prefix",
+            "x_",
+        ]);
+        assert_eq!(r.chains, [Chain::Echo, Chain::Station]);
+        assert_eq!(
+            (r.raw_baseline, r.rates, r.prefix),
+            (false, vec![60.0, 1000.0], "x_".into())
+        );
+    }
 }

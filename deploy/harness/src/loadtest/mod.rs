@@ -42,7 +42,7 @@
 //! - `station.rs`: the station chain's pipeline, generated from its template per snake;
 //! - `charts.rs`: the charts of `latency.svg` as data (pure);
 //! - `tables.rs`: the rows of the printed tables, grouped by kind (pure);
-//! - `report.rs`: every type of `report.json`; `provenance.rs`: where the run was made.
+//! - `report.rs`: every type of `report.json`; `provenance.rs`: where the run was made;
 //! - `fixtures.rs` (tests, feature `fixtures`): results to test with.
 
 mod account;
