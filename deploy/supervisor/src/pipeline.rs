@@ -20,6 +20,9 @@
 //! healthy_after_s = 1      # a role ready this long before it exits restarts at once
 //! safe_stop = ["controller"] # roles stopped in the safe state: no commands, the link vents
 //! ```
+//!
+//! Each role also declares the topics it opens (`publishes`, `subscribes`; the pipeline's
+//! `external` for those produced outside it): see [`crate::graph`].
 
 use serde::Deserialize;
 use std::collections::{BTreeMap, BTreeSet};
@@ -75,6 +78,16 @@ pub struct RoleSpec {
     /// Other implementations of the role, by name, for `srs swap`.
     #[serde(default)]
     pub alternatives: BTreeMap<String, Alternative>,
+    /// Topics the role publishes (`crate::graph`); `None`: not declared.
+    #[serde(default)]
+    pub publishes: Option<Vec<String>>,
+    /// Topics the role subscribes; `None`: not declared.
+    #[serde(default)]
+    pub subscribes: Option<Vec<String>>,
+    /// Topics the role only watches (a measurement tap): subscribed, but what it publishes
+    /// does not depend on them, so they close no loop.
+    #[serde(default)]
+    pub taps: Vec<String>,
 }
 
 fn default_ready_timeout() -> f64 {
@@ -90,6 +103,11 @@ pub struct Alternative {
     pub args: Vec<String>,
     #[serde(default)]
     pub config: Option<PathBuf>,
+    /// `None`: the role's (an alternative declares the same topics as the role, or none).
+    #[serde(default)]
+    pub publishes: Option<Vec<String>>,
+    #[serde(default)]
+    pub subscribes: Option<Vec<String>>,
 }
 
 /// Restart intensity, liveness and the safe state (Erlang/OTP's supervisor limits).
@@ -192,6 +210,8 @@ impl RoleSpec {
                 binary: self.binary.clone(),
                 args: self.args.clone(),
                 config: self.config.clone(),
+                publishes: None,
+                subscribes: None,
             },
         );
         Some(RoleSpec {
@@ -229,6 +249,9 @@ pub struct Pipeline {
     pub roles: Vec<RoleSpec>,
     #[serde(default)]
     pub supervision: Supervision,
+    /// Topics subscribed in the pipeline and produced outside it (`crate::graph`).
+    #[serde(default)]
+    pub external: Vec<String>,
     /// Directory of the file, for relative paths.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -247,6 +270,38 @@ pub enum PipelineError {
         field: String,
         message: String,
     },
+    /// The declared graph (`crate::graph`) is wrong about `topic` of `role`.
+    #[error("{}", graph_message(path.as_deref(), pipeline, role, topic, message))]
+    Graph {
+        /// The file, once known (`Pipeline::load`).
+        path: Option<PathBuf>,
+        pipeline: String,
+        /// Empty for the pipeline's own `external` list.
+        role: String,
+        topic: String,
+        message: String,
+    },
+}
+
+fn graph_message(
+    path: Option<&Path>,
+    pipeline: &str,
+    role: &str,
+    topic: &str,
+    message: &str,
+) -> String {
+    let mut s = match path {
+        Some(p) => format!("pipeline file {}: ", p.display()),
+        None => format!("pipeline {pipeline:?}: "),
+    };
+    if !role.is_empty() {
+        s.push_str(&format!("role {role:?}: "));
+    }
+    if !topic.is_empty() {
+        s.push_str(&format!("topic {topic}: "));
+    }
+    s.push_str(message);
+    s
 }
 
 impl Pipeline {
@@ -255,6 +310,19 @@ impl Pipeline {
         let mut p = Self::parse(&text).map_err(|e| match e {
             PipelineError::Parse { message, .. } => PipelineError::Parse {
                 path: path.to_owned(),
+                message,
+            },
+            PipelineError::Graph {
+                pipeline,
+                role,
+                topic,
+                message,
+                ..
+            } => PipelineError::Graph {
+                path: Some(path.to_owned()),
+                pipeline,
+                role,
+                topic,
                 message,
             },
             other => other,
@@ -272,6 +340,7 @@ impl Pipeline {
             message: e.to_string(),
         })?;
         p.start_order()?;
+        p.check_graph()?;
         Ok(p)
     }
 
