@@ -5,6 +5,7 @@ mod calibrate_cmd;
 mod chaos_cmd;
 mod control_cmd;
 mod fig7_cmd;
+mod graph_cmd;
 mod live;
 mod loadtest;
 mod navigate_cmd;
@@ -142,6 +143,8 @@ enum Cmd {
         #[command(flatten)]
         live: live::LiveArgs,
     },
+    /// Print the graph a pipeline declares: role → topics → roles (text), DOT or SVG.
+    Graph(graph_cmd::GraphArgs),
     /// Run the pipeline under systemd instead: install one unit per role under srs.target.
     #[command(subcommand)]
     Systemd(systemd_cmd::SystemdCmd),
@@ -228,6 +231,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Loadtest(a) => loadtest::run(&a),
         Cmd::Calibrate(a) => calibrate_cmd::run(&a),
         Cmd::Systemd(c) => systemd_cmd::run(&c),
+        Cmd::Graph(a) => graph_cmd::run(&a),
     }
 }
 

@@ -31,6 +31,9 @@
 //! closes only through such a topic: every other cycle is refused, since each role in it
 //! would wait for an input that only exists once it has run.
 
+mod render;
+pub use render::{EXTERNAL, Layout, Placed};
+
 use crate::pipeline::{Pipeline, PipelineError, RoleSpec};
 use srs_runtime::msgs::Topic;
 use std::collections::BTreeSet;

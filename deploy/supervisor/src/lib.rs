@@ -5,7 +5,7 @@ pub mod graph;
 pub mod launcher;
 pub mod pipeline;
 
-pub use graph::{Edge, Snake, TopicRef};
+pub use graph::{EXTERNAL, Edge, Layout, Placed, Snake, TopicRef};
 pub use launcher::{Launcher, LauncherOptions, RunOutcome, SafeState, StopHandle};
 pub use pipeline::{
     Alternative, Intensity, Pipeline, PipelineError, RestartPolicy, RoleSpec, Supervision,
