@@ -4,6 +4,7 @@
 pub mod graph;
 pub mod launcher;
 pub mod pipeline;
+pub mod systemd;
 
 pub use graph::{EXTERNAL, Edge, Layout, Placed, Snake, TopicRef};
 pub use launcher::{Launcher, LauncherOptions, RunOutcome, SafeState, StopHandle};
