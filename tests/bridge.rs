@@ -250,19 +250,35 @@ fn stop_and_check(ups: Vec<&mut Proc>, prefixes: &[String], logs: impl Fn() -> S
     }
 }
 
-fn write_station(dir: &FsPath, host: &str, roles: &str, bridge: &str) -> PathBuf {
+/// The topics a station's bridge publishes (its `[[in]]`) and subscribes (its `[[out]]`).
+struct Bridged<'a> {
+    publishes: &'a [&'a str],
+    subscribes: &'a [&'a str],
+}
+
+/// Writes station `host`'s pipeline: `roles`, then the bridge with config `bridge`.
+fn write_station(
+    dir: &FsPath,
+    host: &str,
+    roles: Vec<RoleBuilder>,
+    external: &[&str],
+    bridged: Bridged,
+    bridge: &str,
+) -> PathBuf {
     let cfg = dir.join(format!("bridge-{host}.toml"));
     std::fs::write(&cfg, bridge).unwrap();
-    let pipeline = dir.join(format!("{host}.toml"));
-    std::fs::write(
-        &pipeline,
-        format!(
-            "name = \"station-{host}\"\n{roles}\n[[role]]\nname = \"bridge\"\nimplementation = \"zenoh\"\nbinary = \"srs-bridge\"\nconfig = \"{}\"\n",
-            cfg.display()
-        ),
+    let mut p = PipelineBuilder::new(&format!("station-{host}")).external(external);
+    for r in roles {
+        p = p.role(r);
+    }
+    p.role(
+        RoleBuilder::new("bridge", "srs-bridge")
+            .implementation("zenoh")
+            .config(&cfg.display().to_string())
+            .publishes(bridged.publishes)
+            .subscribes(bridged.subscribes),
     )
-    .unwrap();
-    pipeline
+    .write(dir)
 }
 
 /// Stops the monitors on a failure too, so that their nodes leave the prefixes.
@@ -596,34 +612,21 @@ fn three_stations_bridge_over_zenoh_and_survive_a_cut_link() {
         .collect();
     let _clean: Vec<CleanPrefix> = prefixes.iter().cloned().map(CleanPrefix).collect();
     let bridge_common = common();
+    // The test asks for the plans; the path comes back over the bridge from b's planner.
     let a = write_station(
         &dir,
         "a",
-        &format!(
-            r#"
-[[role]]
-name = "link"
-implementation = "sim"
-binary = "srs-sim"
-args = ["--scenario", "{d}/scenarios/fig10a.toml"]
-[[role]]
-name = "sensing"
-binary = "srs-sensing"
-config = "{d}/config/sensing.toml"
-depends_on = ["link"]
-[[role]]
-name = "tracker"
-implementation = "waypoint"
-binary = "srs-tracker"
-depends_on = ["sensing"]
-[[role]]
-name = "controller"
-implementation = "ilc"
-binary = "srs-ilc"
-config = "{d}/config/navigate-ilc.toml"
-depends_on = ["sensing"]
-"#
-        ),
+        vec![
+            sim_link("fig10a.toml"),
+            sensing_role(),
+            tracker_role(),
+            ilc_role("navigate-ilc.toml"),
+        ],
+        &["plan_request"],
+        Bridged {
+            publishes: &["path"],
+            subscribes: &["state", "plan_request"],
+        },
         &format!(
             "station = \"a\"\nlisten = [\"tls/10.77.0.1:7447\"]\nconnect = [\"tls/10.77.0.2:7447\"]\n{bridge_common}{}\
              [[out]]\ntopics = [\"state\", \"plan_request\"]\n[[in]]\nfrom = \"b\"\ntopics = [\"path\"]\nallow_actuation = true\n",
@@ -633,7 +636,12 @@ depends_on = ["sensing"]
     let b = write_station(
         &dir,
         "b",
-        "[[role]]\nname = \"planner\"\nimplementation = \"astar\"\nbinary = \"srs-planner\"\n",
+        vec![planner_role()],
+        &[],
+        Bridged {
+            publishes: &["plan_request", "srs/0/state", "srs/1/state"],
+            subscribes: &["path"],
+        },
         &format!(
             "station = \"b\"\nlisten = [\"tls/10.77.0.2:7447\"]\n{bridge_common}{}\
              [[out]]\ntopics = [\"path\"]\n[[in]]\nfrom = \"a\"\ntopics = [\"plan_request\"]\nallow_actuation = true\n\
@@ -641,29 +649,20 @@ depends_on = ["sensing"]
             secure(&certs, "b")
         ),
     );
+    // Nothing steers c's straight gait.
     let c = write_station(
         &dir,
         "c",
-        &format!(
-            r#"
-[[role]]
-name = "link"
-implementation = "sim"
-binary = "srs-sim"
-args = ["--scenario", "{d}/scenarios/ilc-straight.toml"]
-[[role]]
-name = "sensing"
-binary = "srs-sensing"
-config = "{d}/config/sensing.toml"
-depends_on = ["link"]
-[[role]]
-name = "controller"
-implementation = "ilc"
-binary = "srs-ilc"
-config = "{d}/config/ilc-straight.toml"
-depends_on = ["sensing"]
-"#
-        ),
+        vec![
+            sim_link("ilc-straight.toml"),
+            sensing_role(),
+            ilc_role("ilc-straight.toml"),
+        ],
+        &["steering"],
+        Bridged {
+            publishes: &["srs/0/state"],
+            subscribes: &["state"],
+        },
         &format!(
             "station = \"c\"\nlisten = [\"tls/10.77.0.3:7447\"]\nconnect = [\"tls/10.77.0.1:7447\", \"tls/10.77.0.2:7447\"]\n{bridge_common}{}\
              [[out]]\ntopics = [\"state\"]\n[[in]]\nfrom = \"*\"\ntopics = [\"state\"]\nsnakes = [0]\n",
@@ -1157,7 +1156,12 @@ fn refused_peers_show_in_srs_ps_and_the_allowed_one_gets_through() {
     let b = write_station(
         &dir,
         "b",
-        "",
+        vec![],
+        &[],
+        Bridged {
+            publishes: &["plan_request", "srs/*/telemetry"],
+            subscribes: &[],
+        },
         &format!(
             "station = \"b\"\nlisten = [\"tls/10.77.0.2:7447\"]\n{}{}\
              [[in]]\nfrom = \"a\"\ntopics = [\"plan_request\"]\nallow_actuation = true\n\
@@ -1166,10 +1170,16 @@ fn refused_peers_show_in_srs_ps_and_the_allowed_one_gets_through() {
             secure(&certs, "b")
         ),
     );
+    // The test publishes the plan requests.
     let a = write_station(
         &dir,
         "a",
-        "",
+        vec![],
+        &["plan_request"],
+        Bridged {
+            publishes: &[],
+            subscribes: &["plan_request"],
+        },
         &format!(
             "station = \"a\"\nconnect = [\"tls/10.77.0.2:7447\"]\n{}{}[[out]]\ntopics = [\"plan_request\"]\n",
             common(),

@@ -53,7 +53,9 @@ fn pipeline_runs_restarts_and_cleans_up() {
     let prefix = guard.prefix.clone();
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
-    let pipeline = write_loadgen_pipeline(&dir, "e2e", &echo_role("controller", "srs-loadgen"));
+    let pipeline = srs_e2e::loadgen_pipeline("e2e")
+        .role(echo_role("controller", "srs-loadgen"))
+        .write(&dir);
     let log = std::fs::File::create(dir.join("launcher.log")).unwrap();
     let mut launcher = Proc::spawn(
         "srs up",
@@ -131,7 +133,9 @@ fn pipeline_runs_restarts_and_cleans_up() {
 fn loadgen_pipeline(prefix: &str) -> (std::path::PathBuf, std::path::PathBuf) {
     let dir = std::env::temp_dir().join(prefix);
     std::fs::create_dir_all(&dir).unwrap();
-    let pipeline = write_loadgen_pipeline(&dir, "e2e", &echo_role("controller", "srs-loadgen"));
+    let pipeline = srs_e2e::loadgen_pipeline("e2e")
+        .role(echo_role("controller", "srs-loadgen"))
+        .write(&dir);
     (dir, pipeline)
 }
 

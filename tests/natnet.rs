@@ -265,7 +265,6 @@ fn multicast_stream_and_a_silent_server_show_in_ps() {
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
     let (command_port, data_port) = (free_udp_port(), free_udp_port());
-    let deploy = deploy_dir();
     let mocap_cfg = dir.join("mocap.toml");
     std::fs::write(
         &mocap_cfg,
@@ -284,36 +283,37 @@ bodies = ["snake0_m1", "snake0_m2", "snake0_m3", "snake0_m4"]
         ),
     )
     .unwrap();
-    let pipeline = dir.join("pipeline.toml");
-    std::fs::write(
-        &pipeline,
-        format!(
-            r#"
-name = "natnet-multicast"
-[[role]]
-name = "link"
-implementation = "sim"
-binary = "srs-sim"
-args = ["--scenario", "{d}/scenarios/ilc-straight.toml", "--natnet", "127.0.0.1",
-        "--natnet-command-port", "{command_port}", "--natnet-data-port", "{data_port}",
-        "--natnet-multicast", "239.255.42.99", "--natnet-version", "3.1"]
-[[role]]
-name = "mocap"
-implementation = "natnet"
-binary = "srs-mocap"
-config = "{cfg}"
-depends_on = ["link"]
-[[role]]
-name = "sensing"
-binary = "srs-sensing"
-config = "{d}/config/sensing.toml"
-depends_on = ["link", "mocap"]
-"#,
-            d = deploy.display(),
-            cfg = mocap_cfg.display()
-        ),
-    )
-    .unwrap();
+    let (command_port, data_port) = (command_port.to_string(), data_port.to_string());
+    // The sim streams its markers over NatNet (no MocapFrame of its own); nothing commands it.
+    let link = RoleBuilder::new("link", "srs-sim")
+        .implementation("sim")
+        .args(&["--scenario", &deploy_file("scenarios/ilc-straight.toml")])
+        .args(&[
+            "--natnet",
+            "127.0.0.1",
+            "--natnet-command-port",
+            &command_port,
+        ])
+        .args(&["--natnet-data-port", &data_port])
+        .args(&[
+            "--natnet-multicast",
+            "239.255.42.99",
+            "--natnet-version",
+            "3.1",
+        ])
+        .publishes(&["telemetry"])
+        .subscribes(&["command"]);
+    let mocap = RoleBuilder::new("mocap", "srs-mocap")
+        .implementation("natnet")
+        .config(&mocap_cfg.display().to_string())
+        .depends_on(&["link"])
+        .publishes(&["mocap"]);
+    let pipeline = PipelineBuilder::new("natnet-multicast")
+        .external(&["command"])
+        .role(link)
+        .role(mocap)
+        .role(sensing_role().depends_on(&["mocap"]))
+        .write(&dir);
     let log = dir.join("pipeline.log");
     let mut launcher = launch_logged(&pipeline, &prefix, &[], &log);
     let state = |want: &'static str| {

@@ -70,7 +70,9 @@ fn write(p: &Path, text: &str) {
 #[test]
 fn a_bad_prefix_is_refused_before_any_file_is_touched() {
     let sb = Sandbox::new("badprefix");
-    let pipeline = write_loadgen_pipeline(&sb.root, "bad", &echo_role("controller", "srs-loadgen"));
+    let pipeline = srs_e2e::loadgen_pipeline("bad")
+        .role(echo_role("controller", "srs-loadgen"))
+        .write(&sb.root);
     // Where the old state folder was ($TMPDIR/srs-state) and where run state is now.
     std::fs::create_dir_all(sb.xdg.join("srs")).unwrap();
     set_mode(&sb.xdg.join("srs"), 0o700);
@@ -116,8 +118,9 @@ fn a_bad_prefix_is_refused_before_any_file_is_touched() {
 fn an_unsafe_run_directory_is_refused() {
     let sb = Sandbox::new("unsafe");
     let prefix = unique_prefix("unsafe");
-    let pipeline =
-        write_loadgen_pipeline(&sb.root, "unsafe", &echo_role("controller", "srs-loadgen"));
+    let pipeline = srs_e2e::loadgen_pipeline("unsafe")
+        .role(echo_role("controller", "srs-loadgen"))
+        .write(&sb.root);
     let base = sb.xdg.join("srs");
     let dir = base.join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
@@ -182,7 +185,9 @@ fn a_second_supervisor_on_a_prefix_is_refused() {
     let prefix = guard.prefix.clone();
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
-    let pipeline = write_loadgen_pipeline(&dir, "second", &echo_role("controller", "srs-loadgen"));
+    let pipeline = srs_e2e::loadgen_pipeline("second")
+        .role(echo_role("controller", "srs-loadgen"))
+        .write(&dir);
     let mut first = launch(&pipeline, &prefix, &[]);
     let pids = wait_for(Duration::from_secs(30), || ready_pids(&prefix))
         .expect("the first pipeline never became ready");

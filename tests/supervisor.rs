@@ -206,14 +206,11 @@ fn a_binary_gone_at_restart_is_a_failed_restart_not_a_dead_pipeline() {
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
     let copy = copy_of_loadgen(&dir);
-    let pipeline = write_loadgen_pipeline(
-        &dir,
-        "redeploy",
-        &format!(
-            "{}\n[supervision]\nmax_restarts = 2\nwithin_s = 60",
-            echo_role("controller", &copy.display().to_string())
-        ),
-    );
+    let pipeline = loadgen_pipeline("redeploy")
+        .role(echo_role("controller", &copy.display().to_string()))
+        .supervision("max_restarts", "2")
+        .supervision("within_s", "60")
+        .write(&dir);
     let mut launcher = launch(&pipeline, &prefix, &[]);
     let link = wait_ready(&prefix, "link", "loadgen", 0);
     let mut victim = wait_ready(&prefix, "controller", "echo", 0)["pid"]
@@ -284,12 +281,10 @@ fn a_role_that_cannot_start_at_all_is_given_up_alone() {
     // There, so the pipeline loads, but not executable: the very first start fails.
     set_mode(&copy, 0o644);
     // No controller: nothing else is held by the safe state.
-    let tracker = echo_role("tracker", &copy.display().to_string());
-    let pipeline = write_loadgen_pipeline(
-        &dir,
-        "nostart",
-        &format!("{tracker}\n[supervision]\nmax_restarts = 1"),
-    );
+    let pipeline = loadgen_pipeline("nostart")
+        .role(echo_role("tracker", &copy.display().to_string()))
+        .supervision("max_restarts", "1")
+        .write(&dir);
     let mut launcher = launch(&pipeline, &prefix, &[]);
     let p = wait_given_up(&prefix, "tracker");
     let last = role(&p, "tracker")["last_exit"]

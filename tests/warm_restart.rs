@@ -236,14 +236,10 @@ impl Requester {
     }
 }
 
-/// The simulator role on fig10a at 4× real time (`{d}`: the deploy directory).
-const FIG10A_SIM: &str = r#"
-[[role]]
-name = "link"
-implementation = "sim"
-binary = "srs-sim"
-args = ["--scenario", "{d}/scenarios/fig10a.toml", "--speed", "4"]
-"#;
+/// The simulator role on fig10a at 4× real time.
+fn fig10a_sim() -> RoleBuilder {
+    sim_link("fig10a.toml").args(&["--speed", "4"])
+}
 
 #[test]
 fn tracker_and_planner_resume_the_navigation() {
@@ -251,33 +247,15 @@ fn tracker_and_planner_resume_the_navigation() {
     let prefix = guard.prefix.clone();
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
-    let pipeline = write_pipeline(
-        &dir,
-        "warm-navigate",
-        &(FIG10A_SIM.to_owned()
-            + r#"
-[[role]]
-name = "sensing"
-binary = "srs-sensing"
-config = "{d}/config/sensing.toml"
-depends_on = ["link"]
-[[role]]
-name = "planner"
-implementation = "astar"
-binary = "srs-planner"
-[[role]]
-name = "tracker"
-implementation = "waypoint"
-binary = "srs-tracker"
-depends_on = ["sensing"]
-[[role]]
-name = "controller"
-implementation = "ilc"
-binary = "srs-ilc"
-config = "{d}/config/navigate-ilc.toml"
-depends_on = ["sensing"]
-"#),
-    );
+    // The test publishes the plan requests.
+    let pipeline = PipelineBuilder::new("warm-navigate")
+        .external(&["plan_request"])
+        .role(fig10a_sim())
+        .role(sensing_role())
+        .role(planner_role())
+        .role(tracker_role())
+        .role(ilc_role("navigate-ilc.toml"))
+        .write(&dir);
     let log = dir.join("pipeline.log");
     let launcher = launch_logged(&pipeline, &prefix, &["--clock", "source"], &log);
     {
@@ -495,7 +473,11 @@ fn a_sim_checkpoint_outside_the_arena_is_refused() {
     let prefix = guard.prefix.clone();
     let dir = std::env::temp_dir().join(&prefix);
     std::fs::create_dir_all(&dir).unwrap();
-    let pipeline = write_pipeline(&dir, "forged-sim", FIG10A_SIM);
+    // The sim alone: nothing commands it.
+    let pipeline = PipelineBuilder::new("forged-sim")
+        .external(&["command"])
+        .role(fig10a_sim())
+        .write(&dir);
     let scenario =
         srs_scenario::Scenario::load(deploy_dir().join("scenarios/fig10a.toml")).unwrap();
     let (arena, start) = (scenario.arena.unwrap(), scenario.start.unwrap());

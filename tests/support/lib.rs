@@ -1,6 +1,12 @@
 //! Helpers for end-to-end tests: find the workspace binaries, give each test its own iceoryx2
 //! prefix, and make sure every process and shared-memory file of a test is gone afterwards.
 
+pub mod pipeline;
+pub use pipeline::{
+    PipelineBuilder, RoleBuilder, deploy_file, echo_role, ilc_role, loadgen_link, loadgen_pipeline,
+    planner_role, sensing_role, sim_link, tracker_role,
+};
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -173,72 +179,13 @@ pub fn deploy_dir() -> PathBuf {
 /// Writes `dir/<name>.toml`: the ILC straight-gait pipeline (sim at 4× real time, sensing,
 /// ILC) that several tests start, and returns its path.
 pub fn write_ilc_pipeline(dir: &Path, name: &str) -> PathBuf {
-    write_pipeline(
-        dir,
-        name,
-        &format!(
-            r#"
-[[role]]
-name = "link"
-implementation = "sim"
-binary = "srs-sim"
-args = ["--scenario", "{d}/scenarios/ilc-straight.toml", "--speed", "4"]
-[[role]]
-name = "sensing"
-binary = "srs-sensing"
-config = "{d}/config/sensing.toml"
-depends_on = ["link"]
-[[role]]
-name = "controller"
-implementation = "ilc"
-binary = "srs-ilc"
-config = "{d}/config/ilc-straight.toml"
-depends_on = ["sensing"]
-"#,
-            d = deploy_dir().display()
-        ),
-    )
-}
-
-/// Writes `dir/<name>.toml`: a pipeline called `name` with these roles (and settings), in which
-/// `{d}` stands for the deploy directory.
-pub fn write_pipeline(dir: &Path, name: &str, roles: &str) -> PathBuf {
-    let pipeline = dir.join(format!("{name}.toml"));
-    let roles = roles.replace("{d}", &deploy_dir().display().to_string());
-    std::fs::write(&pipeline, format!("name = \"{name}\"\n{roles}")).expect("writing the pipeline");
-    pipeline
-}
-
-/// Writes `dir/<name>.toml`: a pipeline whose link is an srs-loadgen source at 60 Hz, then
-/// `more` (further `[[role]]` tables, a `[supervision]`), and returns its path.
-pub fn write_loadgen_pipeline(dir: &Path, name: &str, more: &str) -> PathBuf {
-    write_pipeline(
-        dir,
-        name,
-        &format!(
-            r#"
-[[role]]
-name = "link"
-implementation = "loadgen"
-binary = "srs-loadgen"
-args = ["source", "--rate", "60"]
-{more}
-"#
-        ),
-    )
-}
-
-/// A `[[role]]` `name` that answers every telemetry sample (srs-loadgen echo, or the binary
-/// given), started after the link.
-pub fn echo_role(name: &str, binary: &str) -> String {
-    format!(
-        r#"[[role]]
-name = "{name}"
-implementation = "echo"
-binary = "{binary}"
-args = ["echo"]
-depends_on = ["link"]"#
-    )
+    PipelineBuilder::new(name)
+        // Nothing steers the straight gait.
+        .external(&["steering"])
+        .role(sim_link("ilc-straight.toml").args(&["--speed", "4"]))
+        .role(sensing_role())
+        .role(ilc_role("ilc-straight.toml"))
+        .write(dir)
 }
 
 /// The next message of a topic of a running pipeline, as JSON (`None` after 10 s without one).
