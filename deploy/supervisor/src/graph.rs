@@ -175,7 +175,40 @@ impl RoleSpec {
     }
 }
 
+impl RoleSpec {
+    /// The role's declarations as the lines of a pipeline file (`publishes`, `subscribes`,
+    /// `taps`; nothing for a role that declares none), for a tool that writes a pipeline from
+    /// another: copied to a role with `snake = k`, bare names mean snake k (the load test's
+    /// station chain, one copy per snake, stays valid).
+    pub fn graph_toml(&self) -> String {
+        let list = |v: &[String]| serde_json::to_string(v).expect("strings serialize");
+        let mut s = String::new();
+        for (key, v) in [
+            ("publishes", &self.publishes),
+            ("subscribes", &self.subscribes),
+        ] {
+            if let Some(v) = v {
+                s.push_str(&format!("{key} = {}\n", list(v)));
+            }
+        }
+        if !self.taps.is_empty() {
+            s.push_str(&format!("taps = {}\n", list(&self.taps)));
+        }
+        s
+    }
+}
+
 impl Pipeline {
+    /// The `external = [...]` line of a pipeline file (empty for none), see
+    /// [`RoleSpec::graph_toml`].
+    pub fn external_toml(&self) -> String {
+        if self.external.is_empty() {
+            return String::new();
+        }
+        let v = serde_json::to_string(&self.external).expect("strings serialize");
+        format!("external = {v}\n")
+    }
+
     /// Whether the file declares its graph (every role does, or none: a pipeline without
     /// `publishes`/`subscribes` anywhere still runs, unchecked).
     pub fn declares_graph(&self) -> bool {
@@ -446,227 +479,4 @@ fn list(set: &BTreeSet<TopicRef>) -> String {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The sim pipeline's loop: link → telemetry → sensing → state → controller → command.
-    const LOOP: &str = r#"
-name = "g"
-external = ["steering"]
-[[role]]
-name = "link"
-binary = "srs-sim"
-publishes = ["telemetry", "mocap"]
-subscribes = ["command"]
-[[role]]
-name = "sensing"
-binary = "srs-sensing"
-publishes = ["state"]
-subscribes = ["telemetry", "mocap"]
-depends_on = ["link"]
-[[role]]
-name = "controller"
-binary = "srs-ilc"
-publishes = ["command"]
-subscribes = ["state", "steering", "command"]
-depends_on = ["sensing"]
-[role.alternatives.pid]
-binary = "srs-pid"
-"#;
-
-    fn err(text: &str) -> String {
-        Pipeline::parse(text).unwrap_err().to_string()
-    }
-
-    #[test]
-    fn a_declared_graph_answers_who_produces_what() {
-        let p = Pipeline::parse(LOOP).unwrap();
-        assert!(p.declares_graph());
-        assert_eq!(p.producer_of(Topic::State).unwrap().name, "sensing");
-        assert_eq!(p.producer_of(Topic::Command).unwrap().name, "controller");
-        assert!(p.producer_of(Topic::Steering).is_none());
-        assert!(p.is_external(Topic::Steering));
-        let subs: Vec<&str> = p
-            .subscribers_of(Topic::Command)
-            .iter()
-            .map(|r| r.name.as_str())
-            .collect();
-        assert_eq!(subs, ["link", "controller"]);
-        // Snake 4's state is not the pipeline snake's; every snake's is.
-        let four = TopicRef::parse("srs/4/state", Snake::Pipeline).unwrap();
-        assert!(p.producer_of(four).is_none());
-        let every = TopicRef::parse("srs/*/state", Snake::Pipeline).unwrap();
-        assert_eq!(p.producer_of(every).unwrap().name, "sensing");
-        let external: Vec<_> = p.edges().into_iter().filter(|e| e.from.is_none()).collect();
-        assert_eq!(external.len(), 1);
-        assert_eq!(external[0].topic.to_string(), "steering");
-        assert_eq!(p.topics().len(), 5);
-        // The alternative inherits the role's topics.
-        let pid = p.roles[2].with_implementation("pid").unwrap();
-        assert_eq!(pid.publishes(), p.roles[2].publishes());
-    }
-
-    #[test]
-    fn a_pipeline_without_declarations_is_unchecked() {
-        let bare = LOOP
-            .lines()
-            .filter(|l| !l.starts_with("publishes") && !l.starts_with("subscribes"))
-            .filter(|l| !l.starts_with("external"))
-            .collect::<Vec<_>>()
-            .join("\n");
-        let p = Pipeline::parse(&bare).unwrap();
-        assert!(!p.declares_graph());
-        assert!(p.producer_of(Topic::State).is_none());
-        let e = err(&format!("external = [\"path\"]\n{bare}"));
-        assert!(
-            e.contains("topic path") && e.contains("no role declares"),
-            "{e}"
-        );
-    }
-
-    #[test]
-    fn an_unproduced_subscription_names_role_and_topic() {
-        let e = err(&LOOP.replace("external = [\"steering\"]\n", ""));
-        assert!(
-            e.contains("role \"controller\"") && e.contains("topic steering"),
-            "{e}"
-        );
-        assert!(
-            e.contains("no role publishes") && e.contains("external"),
-            "{e}"
-        );
-    }
-
-    #[test]
-    fn a_topic_has_one_producer() {
-        let e = err(&LOOP.replace(
-            "publishes = [\"state\"]",
-            "publishes = [\"state\", \"telemetry\"]",
-        ));
-        assert!(
-            e.contains("role \"sensing\"") && e.contains("topic telemetry"),
-            "{e}"
-        );
-        assert!(e.contains("\"link\" and \"sensing\""), "{e}");
-        // Every snake's telemetry overlaps the pipeline snake's.
-        let e = err(&LOOP.replace(
-            "publishes = [\"state\"]",
-            "publishes = [\"state\", \"srs/*/telemetry\"]",
-        ));
-        assert!(e.contains("topic srs/*/telemetry"), "{e}");
-        // Another snake's does not.
-        Pipeline::parse(&LOOP.replace(
-            "publishes = [\"state\"]",
-            "publishes = [\"state\", \"srs/7/telemetry\"]",
-        ))
-        .unwrap();
-    }
-
-    #[test]
-    fn a_loop_closes_only_through_a_history_topic() {
-        // The controller reads its own commands back and the link answers them: allowed.
-        Pipeline::parse(LOOP).unwrap();
-        // State fed back into the link has no history: refused, the loop named.
-        let e = err(&LOOP.replace(
-            "subscribes = [\"command\"]",
-            "subscribes = [\"command\", \"state\"]",
-        ));
-        assert!(e.contains("loop without a history topic"), "{e}");
-        assert!(e.contains("link -telemetry-> sensing -state-> link"), "{e}");
-        assert!(
-            e.contains("role \"link\"") && e.contains("topic telemetry"),
-            "{e}"
-        );
-        assert!(is_history(Topic::Command) && !is_history(Topic::State));
-        // Watched only (a tap), the state closes no loop, but still needs its producer.
-        Pipeline::parse(&LOOP.replace(
-            "subscribes = [\"command\"]",
-            "subscribes = [\"command\"]\ntaps = [\"srs/*/state\"]",
-        ))
-        .unwrap();
-        let e = err(&LOOP.replace(
-            "subscribes = [\"command\"]",
-            "subscribes = [\"command\"]\ntaps = [\"path\"]",
-        ));
-        assert!(
-            e.contains("role \"link\"") && e.contains("topic path"),
-            "{e}"
-        );
-    }
-
-    #[test]
-    fn every_shipped_pipeline_declares_a_valid_graph() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../pipelines");
-        let mut n = 0;
-        for f in std::fs::read_dir(&dir).unwrap() {
-            let f = f.unwrap().path();
-            if f.extension().is_some_and(|e| e == "toml") {
-                let p = Pipeline::load(&f).unwrap_or_else(|e| panic!("{e}"));
-                assert!(p.declares_graph(), "{}", f.display());
-                n += 1;
-            }
-        }
-        assert!(n >= 10, "{n} pipelines in {}", dir.display());
-    }
-
-    #[test]
-    fn alternatives_declare_the_same_topics() {
-        let same = LOOP.replace(
-            "binary = \"srs-pid\"",
-            "binary = \"srs-pid\"\nsubscribes = [\"steering\", \"state\", \"command\"]",
-        );
-        Pipeline::parse(&same).unwrap();
-        let other = LOOP.replace(
-            "binary = \"srs-pid\"",
-            "binary = \"srs-pid\"\npublishes = [\"steering\"]",
-        );
-        let e = err(&other);
-        assert!(
-            e.contains("role \"controller\"") && e.contains("alternative \"pid\""),
-            "{e}"
-        );
-        assert!(
-            e.contains("topic command") || e.contains("topic steering"),
-            "{e}"
-        );
-    }
-
-    #[test]
-    fn bad_declarations_name_role_and_topic() {
-        let e = err(&LOOP.replace("[\"state\"]", "[\"stat\"]"));
-        assert!(
-            e.contains("role \"sensing\"") && e.contains("topic stat") && e.contains("unknown"),
-            "{e}"
-        );
-        let e = err(&LOOP.replace("[\"state\"]", "[\"heartbeat\"]"));
-        assert!(e.contains("every role publishes heartbeats"), "{e}");
-        let e = err(&LOOP.replace("[\"state\"]", "[\"srs/x/state\"]"));
-        assert!(e.contains("bad snake"), "{e}");
-        let e = err(&LOOP.replace("external = [\"steering\"]", "external = [\"steer\"]"));
-        assert!(e.contains("topic steer") && e.contains("external"), "{e}");
-        // One role without declarations among roles with them.
-        let e = err(&LOOP.replace(
-            "publishes = [\"state\"]\nsubscribes = [\"telemetry\", \"mocap\"]\n",
-            "",
-        ));
-        assert!(
-            e.contains("role \"sensing\"") && e.contains("declares no"),
-            "{e}"
-        );
-    }
-
-    #[test]
-    fn load_errors_name_the_file() {
-        let dir = std::env::temp_dir().join(format!("srs-graph-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let f = dir.join("bad.toml");
-        std::fs::write(&f, LOOP.replace("external = [\"steering\"]\n", "")).unwrap();
-        let e = Pipeline::load(&f).unwrap_err().to_string();
-        assert!(e.contains(&f.display().to_string()), "{e}");
-        assert!(
-            e.contains("role \"controller\"") && e.contains("topic steering"),
-            "{e}"
-        );
-        std::fs::remove_dir_all(&dir).unwrap();
-    }
-}
+mod tests;
