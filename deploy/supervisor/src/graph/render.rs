@@ -58,10 +58,12 @@ impl Pipeline {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "pipeline {:?}: {} roles, {} topics (start order)",
+            "pipeline {:?}: {} role{}, {} topic{} (start order)",
             self.name,
             self.roles.len(),
-            self.topics().len()
+            plural(self.roles.len()),
+            self.topics().len(),
+            plural(self.topics().len())
         );
         let externals = self.externals();
         if !externals.is_empty() {
@@ -233,6 +235,10 @@ impl Pipeline {
             edges,
         })
     }
+}
+
+fn plural(n: usize) -> &'static str {
+    if n == 1 { "" } else { "s" }
 }
 
 fn dedup(mut v: Vec<usize>) -> Vec<usize> {
