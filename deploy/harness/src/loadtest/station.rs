@@ -100,6 +100,8 @@ pub(super) fn station_pipeline(template: &Pipeline, snakes: u16, exe_dir: &Path)
         base_str.replace('\n', " "),
         toml_str(&format!("{}-{snakes}", template.name))
     );
+    // The copies keep the template's graph, so the supervisor checks the written file too.
+    t.push_str(&template.external_toml());
     let mut role = |name: String,
                     snake: Option<u16>,
                     implementation: &str,
@@ -108,7 +110,8 @@ pub(super) fn station_pipeline(template: &Pipeline, snakes: u16, exe_dir: &Path)
                     cfg: Option<String>,
                     deps: Vec<String>,
                     policy: String,
-                    ready_timeout: f64| {
+                    ready_timeout: f64,
+                    graph: String| {
         t.push_str(&format!(
             "\n[[role]]\nname = {}\nimplementation = {}\nbinary = {}\nargs = {}\n",
             toml_str(&name),
@@ -127,6 +130,7 @@ pub(super) fn station_pipeline(template: &Pipeline, snakes: u16, exe_dir: &Path)
             toml_list(&deps),
             toml_str(&policy)
         ));
+        t.push_str(&graph);
     };
     let shared: Vec<&str> = template
         .roles
@@ -145,6 +149,7 @@ pub(super) fn station_pipeline(template: &Pipeline, snakes: u16, exe_dir: &Path)
             r.depends_on.clone(),
             restart(r.restart),
             r.ready_timeout,
+            r.graph_toml(),
         );
     }
     for k in 0..snakes {
@@ -168,6 +173,7 @@ pub(super) fn station_pipeline(template: &Pipeline, snakes: u16, exe_dir: &Path)
                     .collect(),
                 restart(r.restart),
                 r.ready_timeout,
+                r.graph_toml(),
             );
         }
     }
@@ -306,5 +312,21 @@ safe_stop = ["controller"]
         // The link, the supervisor and two per snake publish heartbeats.
         assert!(2 * n + 2 <= q.max_publishers && 2 * n + 3 <= q.max_nodes);
         assert!(2 * (n + 1) + 2 > q.max_publishers || 2 * (n + 1) + 3 > q.max_nodes);
+    }
+
+    #[test]
+    fn the_shipped_station_pipeline_keeps_its_graph_per_snake() {
+        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../pipelines/loadtest-station.toml");
+        let t = Pipeline::load(&file).unwrap();
+        assert!(t.declares_graph());
+        let text = station_pipeline(&t, 3, Path::new("/nowhere")).unwrap();
+        // parse checks the graph: each copy's bare topics are its own snake's.
+        let p = Pipeline::parse(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
+        assert!(p.declares_graph());
+        let sensing_2 = p.producer_of(
+            srs_supervisor::TopicRef::parse("srs/2/state", srs_supervisor::Snake::Pipeline)
+                .unwrap(),
+        );
+        assert_eq!(sensing_2.map(|r| r.name.as_str()), Some("sensing-2"));
     }
 }
