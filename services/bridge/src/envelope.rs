@@ -36,7 +36,7 @@ pub struct Layout<'a> {
 }
 
 impl Layout<'static> {
-    pub fn of<M: iceoryx2::prelude::ZeroCopySend>() -> Self {
+    pub fn of<M: srs_msgs::ZeroCopySend>() -> Self {
         Self {
             type_name: srs_msgs::type_name_of::<M>(),
             size: core::mem::size_of::<M>() as u32,

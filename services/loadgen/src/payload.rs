@@ -6,9 +6,9 @@
 //! The last 8 bytes of a load sample repeat its origin stamp, so a receiver can tell that the
 //! whole sample arrived.
 
-use iceoryx2::prelude::*;
 use serde_json::json;
 pub use srs_msgs::Telemetry;
+use srs_msgs::ZeroCopySend;
 use srs_msgs::{CapacityError, Header, MAX_MODULES, Message, Plain, Topic};
 
 /// Size of the real telemetry message, the default payload.

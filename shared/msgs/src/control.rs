@@ -3,7 +3,7 @@
 //! [`ControlResponse`] back.
 
 use crate::FixedStr;
-use iceoryx2::prelude::ZeroCopySend;
+use crate::ZeroCopySend;
 
 /// The request-response service of a prefix's supervisor.
 pub const CONTROL_SERVICE: &str = "srs/control";

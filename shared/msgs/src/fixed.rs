@@ -1,4 +1,4 @@
-use iceoryx2::prelude::*;
+use crate::ZeroCopySend;
 
 /// A UTF-8 string of at most `N` bytes in a fixed-layout field.
 #[derive(Clone, Copy, PartialEq, Eq, ZeroCopySend)]

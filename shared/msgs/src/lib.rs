@@ -20,6 +20,12 @@ pub use fixed::{FixedStr, FixedStrError};
 pub use payloads::*;
 pub use topic::{Qos, Topic, TopicError, TopicName};
 
+/// iceoryx2's `ZeroCopySend`, trait and derive (the one `iceoryx2::prelude` re-exports), so a
+/// library declares payloads without depending on the IPC crate. The derive expands to an
+/// unqualified `ZeroCopySend`: `use srs_msgs::ZeroCopySend;` brings both into scope.
+pub use iceoryx2_bb_derive_macros::ZeroCopySend;
+pub use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+
 /// Most modules a snake can have (the SRS-4 has 4).
 pub const MAX_MODULES: usize = 8;
 /// Most motion-capture markers in one frame (two per module plus head and tail caps, with room).
@@ -55,9 +61,7 @@ impl CapacityError {
 }
 
 /// What every payload shares: its header, its topic, and a readable form for `srs echo`.
-pub trait Message:
-    Copy + core::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Send + Sync + 'static
-{
+pub trait Message: Copy + core::fmt::Debug + ZeroCopySend + Send + Sync + 'static {
     const TOPIC: Topic;
     fn header(&self) -> &Header;
     fn header_mut(&mut self) -> &mut Header;
@@ -82,10 +86,10 @@ unsafe impl Plain for Telemetry {}
 unsafe impl Plain for GaitCommand {}
 
 /// The iceoryx2 type name of a payload, as other processes must declare it.
-pub fn type_name_of<M: iceoryx2::prelude::ZeroCopySend>() -> &'static str {
+pub fn type_name_of<M: ZeroCopySend>() -> &'static str {
     // SAFETY: `type_name` is unsafe only because a wrong override breaks cross-process identity;
     // reading it is harmless.
-    unsafe { <M as iceoryx2::prelude::ZeroCopySend>::type_name() }
+    unsafe { <M as ZeroCopySend>::type_name() }
 }
 
 /// Wraps an angle into (−π, π].

@@ -1,10 +1,10 @@
 //! The payloads. Field comments give units; arrays hold `n_*` valid entries, the rest zero.
 
+use crate::ZeroCopySend;
 use crate::{
     CapacityError, FixedStr, MAX_CALIBRATION_ROWS, MAX_MARKERS, MAX_MODULES, MAX_OBSTACLES,
     MAX_PATH_NODES, Message, Topic,
 };
-use iceoryx2::prelude::*;
 use serde_json::{Value, json};
 
 /// Starts every message (DESIGN §3).
