@@ -183,7 +183,7 @@ impl Client {
         let s = &cfg.stream;
         let clock = ClockSync::new(s.clock_window_s, s.clock_jump_s, s.clock_jump_frames);
         Ok(Self {
-            policy: codec::policy(cfg.server.parse),
+            policy: cfg.server.parse.into(),
             axes,
             time_base,
             requested,

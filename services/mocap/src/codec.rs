@@ -12,8 +12,6 @@ pub use natnet::{
     RigidBodyDef, ServerInfo, Version,
 };
 
-use crate::config::Policy;
-
 /// The bitstream versions this service decodes (the `natnet` crate's layouts).
 pub const SUPPORTED: [Version; 4] = [
     Version::new(3, 0, 0, 0),
@@ -59,13 +57,6 @@ pub fn supported_list() -> String {
         .map(|v| format!("{}.{}", v.major, v.minor))
         .collect::<Vec<_>>()
         .join(", ")
-}
-
-pub fn policy(p: Policy) -> ParsePolicy {
-    match p {
-        Policy::Compatible => ParsePolicy::Compatible,
-        Policy::Strict => ParsePolicy::Strict,
-    }
 }
 
 /// A message id with its NatNet name, for errors and logs.

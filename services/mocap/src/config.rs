@@ -73,6 +73,16 @@ pub enum Policy {
     Strict,
 }
 
+/// The config names the policy; the codec takes the `natnet` crate's (it knows no config).
+impl From<Policy> for crate::codec::ParsePolicy {
+    fn from(p: Policy) -> Self {
+        match p {
+            Policy::Compatible => Self::Compatible,
+            Policy::Strict => Self::Strict,
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ServerConfig {
