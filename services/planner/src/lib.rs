@@ -6,7 +6,7 @@
 //!
 //! Pure and deterministic: no IPC, no clocks except the optional wall-clock limit of a request.
 //! [`msgs`] converts the message contracts (plan request in, path out) for the `srs-planner`
-//! service binary, which alone does IPC.
+//! service binary (package srs-planner-shell, `services/planner/shell`), which alone does IPC.
 //!
 //! ```
 //! use srs_planner::{Planner, Problem, planner_by_name};
