@@ -6,7 +6,7 @@
 //! ([`Resume`]), read back from the command topic's history or from the [`Checkpoint`] the
 //! predecessor saved before each command.
 //!
-//! Pure: the binaries `srs-ilc` and `srs-pid` wire it to iceoryx2 and the runtime's checkpoint.
+//! Pure: the binaries `srs-ilc` and `srs-pid` (package srs-controller-shell, `shell/`) wire it to iceoryx2 and the runtime's checkpoint.
 
 use serde::{Deserialize, Serialize};
 use srs_control::ilc::{Ilc, IlcConfig, IlcError, IlcStage, IlcState};
