@@ -14,7 +14,7 @@
 //! Large payloads go without a copy: [`Pub::send_in_place`] fills the loaned shared-memory
 //! sample and [`Sub::recv_ref`] reads it where it lies.
 //!
-//! `cargo bench -p srs-loadgen --bench hop` and `srs loadtest` measure both modes.
+//! `cargo bench -p srs-loadgen-shell --bench hop` and `srs loadtest` measure both modes.
 
 mod args;
 mod checkpoint;

@@ -1,7 +1,7 @@
 //! One hop through the runtime's receive loop, poll vs event, between two real processes with
 //! the same payload (Telemetry, 224 B, one way; GaitCommand, 320 B, back).
 //!
-//! `cargo bench -p srs-loadgen --bench hop [-- --rate HZ --seconds S]`
+//! `cargo bench -p srs-loadgen-shell --bench hop [-- --rate HZ --seconds S]`
 
 use serde_json::Value;
 use std::path::Path;
