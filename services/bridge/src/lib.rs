@@ -5,7 +5,8 @@
 //! expressions and port names ([`keys`]), the envelope that carries a payload's type and layout
 //! and the checks made on arrival ([`envelope`]), duplicate suppression by origin and sequence
 //! number ([`dedup`]), the counters `srs ps` shows ([`status`]) and the latency statistics of
-//! `srs-bridge bench` ([`stats`]). The binary wires them to iceoryx2 and Zenoh.
+//! `srs-bridge bench` ([`stats`]). The binary (package srs-bridge-shell, `shell/`) wires them to
+//! iceoryx2 and Zenoh.
 //!
 //! Loops and duplicates: a sample bridged in is published by a port named `bridge:in:<station>`,
 //! and the outgoing side skips every sample whose iceoryx2 publisher bears such a name (this
