@@ -10,7 +10,8 @@
 //! - [`server`]: the server side, for the simulator to stream its markers as Motive would;
 //! - [`config`]: the role's configuration file, the axis mapping included.
 //!
-//! `srs-mocap` (shell/src/main.rs, package srs-mocap-shell) is the shell: sockets, the iceoryx2 ports, the heartbeat.
+//! The `srs-mocap` binary (package srs-mocap-shell, `shell/src/main.rs`) is the shell: sockets,
+//! the iceoryx2 ports, the heartbeat.
 
 pub mod client;
 pub mod clock;
