@@ -92,20 +92,9 @@ pub fn type_name_of<M: ZeroCopySend>() -> &'static str {
     unsafe { <M as ZeroCopySend>::type_name() }
 }
 
-/// Wraps an angle into (−π, π].
-pub fn wrap_angle(a: f64) -> f64 {
-    use core::f64::consts::PI;
-    if !a.is_finite() {
-        return a;
-    }
-    let mut w = a % (2.0 * PI);
-    if w <= -PI {
-        w += 2.0 * PI;
-    } else if w > PI {
-        w -= 2.0 * PI;
-    }
-    w
-}
+/// Wraps an angle into (−π, π], the range of every angle in these messages: srs-geom's, the one
+/// wrap of the system.
+pub use srs_geom::wrap_angle;
 
 #[cfg(test)]
 mod tests;

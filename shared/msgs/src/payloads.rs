@@ -65,6 +65,20 @@ impl Pose {
     }
 }
 
+/// The wire pose and srs-geom's pose are the same three numbers: these are the only conversions
+/// between them, field for field.
+impl From<srs_geom::Pose2> for Pose {
+    fn from(p: srs_geom::Pose2) -> Self {
+        Self::new(p.x, p.y, p.theta)
+    }
+}
+
+impl From<Pose> for srs_geom::Pose2 {
+    fn from(p: Pose) -> Self {
+        Self::new(p.x, p.y, p.theta)
+    }
+}
+
 fn cut<T: Copy>(a: &[T], n: usize) -> &[T] {
     &a[..n.min(a.len())]
 }

@@ -155,6 +155,14 @@ fn json_shows_only_the_used_part() {
 
 proptest::proptest! {
     #[test]
+    fn pose_round_trips_through_srs_geom(x in -1.0e3f64..1.0e3, y in -1.0e3f64..1.0e3, t in -4.0f64..4.0) {
+        let wire = Pose::new(x, y, t);
+        let geom: srs_geom::Pose2 = wire.into();
+        proptest::prop_assert_eq!((geom.x, geom.y, geom.theta), (x, y, t));
+        proptest::prop_assert_eq!(Pose::from(geom), wire);
+    }
+
+    #[test]
     fn wrap_angle_lands_in_range(a in -1.0e4f64..1.0e4) {
         let w = wrap_angle(a);
         proptest::prop_assert!(w > -core::f64::consts::PI - 1e-12 && w <= core::f64::consts::PI + 1e-12);
