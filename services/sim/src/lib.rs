@@ -36,8 +36,9 @@ pub use params::{
     VariationParams,
 };
 pub use sensors::HallCalibration;
-pub use sim::{ChamberVariation, MAX_MARKERS, MocapFrame, Pose, SensorSample, Sim, Vec2};
+pub use sim::{ChamberVariation, MAX_MARKERS, MocapFrame, Pose, SensorSample, Sim};
 pub use srs_control::{GaitOutput, GaitParams, MAX_MODULES};
+pub use srs_geom::{Point2, Vector2};
 
 /// Errors of the simulator API.
 #[derive(Debug, thiserror::Error)]

@@ -15,21 +15,10 @@ pub const MAX_MARKERS: usize = 2 * MAX_MODULES;
 /// Longest valve delay the shift register holds, in steps.
 const MAX_DELAY_STEPS: u32 = 63;
 
-/// A planar point or vector [m] (or [m/s]).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Vec2 {
-    pub x: f64,
-    pub y: f64,
-}
-
 /// Centroid pose in the world: position [m], heading θ [rad] in (−π, π],
-/// counter-clockwise, along the mean body axis towards the head.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Pose {
-    pub x: f64,
-    pub y: f64,
-    pub theta: f64,
-}
+/// counter-clockwise, along the mean body axis towards the head (srs-geom's pose).
+pub use srs_geom::Pose2 as Pose;
+use srs_geom::{Matrix3, Point2, Vector2, Vector3, solve3, wrap_angle};
 
 /// Fabrication factors drawn for one chamber.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,7 +49,7 @@ pub struct MocapFrame {
     /// Valid entries in `points`.
     pub count: usize,
     /// For module i (head to tail): `points[2i]` its head end, `points[2i+1]` its tail end.
-    pub points: [Vec2; MAX_MARKERS],
+    pub points: [Point2; MAX_MARKERS],
 }
 
 /// A piece of the body in walk order, tail to head.
@@ -158,12 +147,12 @@ pub struct Sim {
     shape_h: f64,
     tx: [f64; MAX_POINTS],
     ty: [f64; MAX_POINTS],
-    markers_b: [Vec2; MAX_MARKERS],
+    markers_b: [Point2; MAX_MARKERS],
     modules: [Module; MAX_MODULES],
     // Rigid motion of the body frame.
-    pos: Vec2,
+    pos: Point2,
     theta: f64,
-    vel: Vec2,
+    vel: Vector2,
     omega: f64,
     ang_mom: f64,
     t: f64,
@@ -183,7 +172,7 @@ pub struct Sim {
     supply_deficit: f64,
     supply_keep: f64,
     /// World velocity one step earlier (Newton predictor).
-    vel_prev: Vec2,
+    vel_prev: Vector2,
     omega_prev: f64,
     keep1: f64,
     keep2: f64,
@@ -300,11 +289,11 @@ impl Sim {
             shape_h: 0.0,
             tx: [0.0; MAX_POINTS],
             ty: [0.0; MAX_POINTS],
-            markers_b: [Vec2::default(); MAX_MARKERS],
+            markers_b: [Point2::origin(); MAX_MARKERS],
             modules,
-            pos: Vec2::default(),
+            pos: Point2::origin(),
             theta: 0.0,
-            vel: Vec2::default(),
+            vel: Vector2::zeros(),
             omega: 0.0,
             ang_mom: 0.0,
             t: 0.0,
@@ -321,7 +310,7 @@ impl Sim {
             cached_dt: f64::NAN,
             supply_deficit: 1.0 - sim_initial_flow,
             supply_keep: 1.0,
-            vel_prev: Vec2::default(),
+            vel_prev: Vector2::zeros(),
             omega_prev: 0.0,
             keep1: 1.0,
             keep2: 1.0,
@@ -348,14 +337,11 @@ impl Sim {
                 });
             }
         }
-        self.pos = Vec2 {
-            x: pose.x,
-            y: pose.y,
-        };
+        self.pos = pose.position();
         self.theta = pose.theta;
-        self.vel = Vec2::default();
+        self.vel = Vector2::zeros();
         self.omega = 0.0;
-        self.vel_prev = Vec2::default();
+        self.vel_prev = Vector2::zeros();
         self.omega_prev = 0.0;
         self.ang_mom = 0.0;
         Ok(())
@@ -586,7 +572,7 @@ impl Sim {
                     j += 1;
                 }
                 Piece::Module(idx) => {
-                    self.markers_b[2 * idx + 1] = Vec2 { x: px, y: py };
+                    self.markers_b[2 * idx + 1] = Point2::new(px, py);
                     let half = 0.5 * self.modules[idx].bend / k as f64;
                     let (sh, ch) = sin_cos_small(half);
                     // Chord of a sub-arc: sub·sin(h)/h.
@@ -609,7 +595,7 @@ impl Sim {
                         psi += 2.0 * half;
                         j += 1;
                     }
-                    self.markers_b[2 * idx] = Vec2 { x: px, y: py };
+                    self.markers_b[2 * idx] = Point2::new(px, py);
                 }
             }
         }
@@ -738,12 +724,13 @@ impl Sim {
             j00 += mdt;
             j11 += mdt;
             j22 += jdt;
-            let Some((d0, d1, d2)) = solve3(
-                [[j00, j01, j02], [j10, j11, j12], [j20, j21, j22]],
-                [-r0, -r1, -r2],
+            let Some(d) = solve3(
+                Matrix3::new(j00, j01, j02, j10, j11, j12, j20, j21, j22),
+                Vector3::new(-r0, -r1, -r2),
             ) else {
                 break;
             };
+            let (d0, d1, d2) = (d.x, d.y, d.z);
             vx += d0;
             vy += d1;
             w += d2;
@@ -756,12 +743,9 @@ impl Sim {
         }
         self.vel_prev = self.vel;
         self.omega_prev = self.omega;
-        self.vel = Vec2 {
-            x: ct * vx - st * vy,
-            y: st * vx + ct * vy,
-        };
+        self.vel = Vector2::new(ct * vx - st * vy, st * vx + ct * vy);
         self.omega = w;
-        self.theta = wrap(self.theta + dt * w);
+        self.theta = wrap_angle(self.theta + dt * w);
         self.pos.x += dt * self.vel.x;
         self.pos.y += dt * self.vel.y;
         self.ang_mom = inertia * w + h;
@@ -793,7 +777,7 @@ impl Sim {
     }
 
     /// Centroid velocity in the world [m/s] and yaw rate [rad/s].
-    pub fn velocity(&self) -> (Vec2, f64) {
+    pub fn velocity(&self) -> (Vector2, f64) {
         (self.vel, self.omega)
     }
 
@@ -875,16 +859,16 @@ impl Sim {
     /// Exact marker positions in the world (both ends of every module).
     pub fn markers(&self) -> MocapFrame {
         let (s, c) = self.theta.sin_cos();
-        let mut points = [Vec2::default(); MAX_MARKERS];
+        let mut points = [Point2::origin(); MAX_MARKERS];
         for (p, b) in points
             .iter_mut()
             .zip(self.markers_b.iter())
             .take(2 * self.n)
         {
-            *p = Vec2 {
-                x: self.pos.x + c * b.x - s * b.y,
-                y: self.pos.y + s * b.x + c * b.y,
-            };
+            *p = Point2::new(
+                self.pos.x + c * b.x - s * b.y,
+                self.pos.y + s * b.x + c * b.y,
+            );
         }
         MocapFrame {
             t: self.t,
@@ -905,11 +889,13 @@ impl Sim {
     }
 
     /// World positions of every mass point, tail to head (for footprints).
-    pub fn body_points(&self) -> impl Iterator<Item = Vec2> + '_ {
+    pub fn body_points(&self) -> impl Iterator<Item = Point2> + '_ {
         let (s, c) = self.theta.sin_cos();
-        (0..self.npts).map(move |i| Vec2 {
-            x: self.pos.x + c * self.rx[i] - s * self.ry[i],
-            y: self.pos.y + s * self.rx[i] + c * self.ry[i],
+        (0..self.npts).map(move |i| {
+            Point2::new(
+                self.pos.x + c * self.rx[i] - s * self.ry[i],
+                self.pos.y + s * self.rx[i] + c * self.ry[i],
+            )
         })
     }
 
@@ -960,34 +946,6 @@ fn gauss(rng: &mut ChaCha8Rng) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
-fn wrap(a: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    let w = a - TAU * ((a + PI) / TAU).floor();
-    if w <= -PI { w + TAU } else { w }
-}
-
-/// 3×3 linear solve by Cramer's rule; `None` if singular.
-fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<(f64, f64, f64)> {
-    let det3 = |m: [[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let d = det3(a);
-    if !d.is_finite() || d.abs() < 1e-300 {
-        return None;
-    }
-    let col = |k: usize| {
-        let mut m = a;
-        for r in 0..3 {
-            m[r][k] = b[r];
-        }
-        det3(m) / d
-    };
-    let x = (col(0), col(1), col(2));
-    (x.0.is_finite() && x.1.is_finite() && x.2.is_finite()).then_some(x)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1019,7 +977,7 @@ mod tests {
     #[test]
     fn wrap_range() {
         for a in [-10.0, -3.2, -std::f64::consts::PI, 0.0, 3.0, 3.2, 10.0] {
-            let w = wrap(a);
+            let w = wrap_angle(a);
             assert!(w > -std::f64::consts::PI && w <= std::f64::consts::PI);
             assert!(
                 ((w - a) / std::f64::consts::TAU).round() * std::f64::consts::TAU - (w - a) < 1e-12
@@ -1069,7 +1027,7 @@ mod tests {
         assert!(b[..4].iter().all(|&x| x > 0.5), "{b:?}");
         // Walking tail -> head along the markers must turn counter-clockwise.
         let f = sim.markers();
-        let seq: Vec<Vec2> = f.points[..8].iter().rev().copied().collect();
+        let seq: Vec<Point2> = f.points[..8].iter().rev().copied().collect();
         for w in seq.windows(3) {
             let (a, b) = (
                 (w[1].x - w[0].x, w[1].y - w[0].y),

@@ -115,7 +115,7 @@ pub fn run_trial_with(
         )?;
         let now = sim.pose();
         path += (now.x - prev.x).hypot(now.y - prev.y);
-        heading += wrap_diff(now.theta - prev.theta);
+        heading += srs_geom::wrap_angle(now.theta - prev.theta);
         prev = now;
     }
     let measured = periods as f64 * period;
@@ -166,9 +166,4 @@ fn run(
         }
     }
     Ok(())
-}
-
-fn wrap_diff(a: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    a - TAU * ((a + PI) / TAU).floor()
 }
