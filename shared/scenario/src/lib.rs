@@ -91,13 +91,9 @@ pub(crate) fn invalid(field: impl Into<String>, message: impl Into<String>) -> S
 
 type Result<T> = std::result::Result<T, ScenarioError>;
 
-/// A pose of the robot centroid: m, m, rad (CCW from +x).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PoseSpec {
-    pub x: f64,
-    pub y: f64,
-    pub theta: f64,
-}
+/// A pose of the robot centroid: m, m, rad (CCW from +x), srs-geom's pose. The files write it
+/// as `pose = [x, y, theta]` (see `raw.rs`), validated by [`pose`].
+pub use srs_geom::Pose2 as PoseSpec;
 
 /// The arena rectangle; its edges are impassable walls.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -479,11 +475,7 @@ fn count(field: &str, v: i64, min: i64) -> Result<usize> {
 
 fn pose(field: &str, p: [f64; 3]) -> Result<PoseSpec> {
     let p = finite_all(field, p)?;
-    Ok(PoseSpec {
-        x: p[0],
-        y: p[1],
-        theta: p[2],
-    })
+    Ok(PoseSpec::new(p[0], p[1], p[2]))
 }
 
 fn validate(raw: RawScenario) -> Result<Scenario> {
