@@ -19,38 +19,11 @@ use std::f64::consts::{PI, TAU};
 
 use srs_scenario::Arena;
 
-/// A centroid pose: m, m, rad (CCW from +x).
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
-pub struct Pose {
-    pub x: f64,
-    pub y: f64,
-    pub theta: f64,
-}
-
-impl Pose {
-    pub const fn new(x: f64, y: f64, theta: f64) -> Self {
-        Self { x, y, theta }
-    }
-
-    /// The same position facing the other way (the backward tree's root, DESIGN §4).
-    pub fn reversed(self) -> Self {
-        Self::new(self.x, self.y, wrap_angle(self.theta + PI))
-    }
-
-    pub fn distance(&self, other: &Pose) -> f64 {
-        let (dx, dy) = (self.x - other.x, self.y - other.y);
-        (dx * dx + dy * dy).sqrt()
-    }
-}
-
-/// Wrap an angle into (-pi, pi].
-pub fn wrap_angle(a: f64) -> f64 {
-    let mut w = mod_tau(a);
-    if w > PI {
-        w -= TAU;
-    }
-    w
-}
+/// A centroid pose: m, m, rad (CCW from +x): srs-geom's pose ([`Pose::reversed`] is the
+/// backward tree's root, DESIGN §4).
+pub use srs_geom::Pose2 as Pose;
+/// Wrap an angle into (-pi, pi]: srs-geom's, the one wrap of the system.
+pub use srs_geom::wrap_angle;
 
 /// `a` modulo 2 pi into [0, 2 pi). The search only ever sees angles a few turns from the range,
 /// where two subtractions beat `fmod` by an order of magnitude.

@@ -133,7 +133,7 @@ fn pose_from(field: &str, p: &m::Pose) -> Result<Pose, PlanError> {
             format!("must be finite, got ({}, {}, {})", p.x, p.y, p.theta),
         ));
     }
-    Ok(Pose::new(p.x, p.y, p.theta))
+    Ok((*p).into())
 }
 
 fn positive(field: &str, v: f64) -> Result<f64, PlanError> {
@@ -219,8 +219,8 @@ pub fn request_from_scenario(s: &Scenario, request_id: u64) -> Result<PlanReques
         .map_err(|e| PlanError::Invalid(e.to_string()))?;
     let mut req = PlanRequest::default();
     req.request_id = request_id;
-    req.start = m::Pose::new(p.start.x, p.start.y, p.start.theta);
-    req.goal = m::Pose::new(p.goal.pose.x, p.goal.pose.y, p.goal.pose.theta);
+    req.start = (*p.start).into();
+    req.goal = p.goal.pose.into();
     req.position_tolerance = p.goal.position_tolerance;
     req.heading_tolerance = p.goal.heading_tolerance;
     req.time_limit = s.study.map_or(0.0, |st| st.time_limit);
@@ -247,7 +247,7 @@ pub fn path_from_plan(
         .map(|(i, q)| {
             let seg = plan.segments.get(i);
             PathNode {
-                pose: m::Pose::new(q.x, q.y, q.theta),
+                pose: (*q).into(),
                 t: plan.times.get(i).copied().unwrap_or(0.0),
                 alpha: seg.map_or(0.0, |s| s.alpha),
                 w_left: seg.map_or(0.0, |s| s.w_left),
@@ -322,7 +322,7 @@ pub fn footprints_of_path(path: &Path) -> Vec<Footprint> {
         .map(|w| {
             let (a, b) = (w[0], w[1]);
             let chord = ((b.pose.x - a.pose.x).powi(2) + (b.pose.y - a.pose.y).powi(2)).sqrt();
-            let p = Pose::new(a.pose.x, a.pose.y, a.pose.theta);
+            let p = Pose::from(a.pose);
             if a.alpha.abs() < 1e-12 {
                 let dir = (b.pose.y - a.pose.y).atan2(b.pose.x - a.pose.x);
                 let p = Pose::new(

@@ -151,8 +151,8 @@ impl Problem {
         Self::new(
             *p.arena,
             s.obstacle_list(),
-            Pose::new(p.start.x, p.start.y, p.start.theta),
-            Pose::new(p.goal.pose.x, p.goal.pose.y, p.goal.pose.theta),
+            *p.start,
+            p.goal.pose,
             p.goal.position_tolerance,
             p.goal.heading_tolerance,
             p.robot.clone(),
