@@ -6,6 +6,7 @@
 use crate::harness::{Harness, Law};
 use anyhow::Result;
 use srs_controller::ControllerConfig;
+use srs_geom::{Circle, Point2, fit_circle};
 use srs_msgs::{Steering, TrackStatus, wrap_angle};
 use srs_sim::{Pose, SimParams};
 
@@ -61,39 +62,6 @@ pub struct Row {
     pub right: f64,
     /// Signed radius of curvature, m; infinite when the fit finds no curvature.
     pub radius: f64,
-}
-
-/// Least-squares circle through points (Kåsa fit): centre and radius, `None` if degenerate.
-pub fn fit_circle(pts: &[[f64; 2]]) -> Option<([f64; 2], f64)> {
-    let n = pts.len() as f64;
-    if pts.len() < 3 {
-        return None;
-    }
-    let (mx, my) = (
-        pts.iter().map(|p| p[0]).sum::<f64>() / n,
-        pts.iter().map(|p| p[1]).sum::<f64>() / n,
-    );
-    let (mut suu, mut svv, mut suv, mut suuu, mut svvv, mut suvv, mut svuu) =
-        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-    for p in pts {
-        let (u, v) = (p[0] - mx, p[1] - my);
-        suu += u * u;
-        svv += v * v;
-        suv += u * v;
-        suuu += u * u * u;
-        svvv += v * v * v;
-        suvv += u * v * v;
-        svuu += v * u * u;
-    }
-    let det = suu * svv - suv * suv;
-    if det.abs() < 1e-18 {
-        return None;
-    }
-    let (a, b) = (0.5 * (suuu + suvv), 0.5 * (svvv + svuu));
-    let uc = (a * svv - b * suv) / det;
-    let vc = (b * suu - a * suv) / det;
-    let r = (uc * uc + vc * vc + (suu + svv) / n).sqrt();
-    Some(([uc + mx, vc + my], r))
 }
 
 /// Runs the calibration: one closed-loop run per offset. `progress(done, total)`.
@@ -160,9 +128,13 @@ pub fn calibrate(
             .sum();
         let turn: f64 = heading.windows(2).map(|w| wrap_angle(w[1] - w[0])).sum();
         let speed = if dt > 0.0 { travelled / dt } else { 0.0 };
-        let row = match fit_circle(&smooth) {
+        let smooth_pts: Vec<Point2> = smooth.iter().map(|&p| p.into()).collect();
+        let row = match fit_circle(&smooth_pts) {
             // A turn of less than ~20 degrees over the window cannot be told from a straight line.
-            Some((c, r)) if turn.abs() > 0.35 => {
+            Some(Circle {
+                center: c,
+                radius: r,
+            }) if turn.abs() > 0.35 => {
                 let (mut r_in, mut r_out) = (f64::INFINITY, 0.0f64);
                 for p in &body {
                     let d = ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2)).sqrt();
@@ -244,7 +216,11 @@ mod tests {
                 [1.0 + 0.8 * a.cos(), -2.0 + 0.8 * a.sin()]
             })
             .collect();
-        let (c, r) = fit_circle(&pts).unwrap();
+        let pts: Vec<Point2> = pts.into_iter().map(Point2::from).collect();
+        let Circle {
+            center: c,
+            radius: r,
+        } = fit_circle(&pts).unwrap();
         assert!((c[0] - 1.0).abs() < 1e-9 && (c[1] + 2.0).abs() < 1e-9 && (r - 0.8).abs() < 1e-9);
         assert!(fit_circle(&pts[..2]).is_none());
     }

@@ -100,11 +100,7 @@ impl SweepConfig {
             .iter()
             .copied()
             .fold(f64::NEG_INFINITY, f64::max);
-        let start = sc.start.as_ref().map_or(Pose::default(), |p| Pose {
-            x: p.x,
-            y: p.y,
-            theta: p.theta,
-        });
+        let start = sc.start.unwrap_or_default();
         let cfg = Self {
             params,
             controller,
