@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use srs_planner::study;
-use srs_planner::{AStarConfig, AStarPlanner, Planner, planner_by_name};
+use srs_planner::{AStarConfig, AStarPlanner, Planner, PlannerKind, kind_by_name, planner};
 use srs_scenario::Scenario;
 
 fn main() {
@@ -13,7 +13,10 @@ fn main() {
         "/../../deploy/scenarios/fig7.toml"
     )
     .to_string();
-    let mut names: Vec<String> = vec!["astar".into(), "paper".into()];
+    let mut names: Vec<String> = vec![
+        PlannerKind::Astar.as_str().into(),
+        PlannerKind::Paper.as_str().into(),
+    ];
     let mut cfg = AStarConfig::default();
     let mut svg_out: Option<String> = None;
     let mut args = std::env::args().skip(1);
@@ -50,13 +53,14 @@ fn main() {
     println!("fig7 study: {} fields from {scenario_path}", fields.len());
     let mut reports = Vec::new();
     for name in names {
-        let planner: Box<dyn Planner> = if name == "astar" {
-            Box::new(AStarPlanner::new(cfg))
-        } else if let Some(p) = planner_by_name(&name) {
-            p
-        } else {
-            eprintln!("unknown planner {name}");
-            std::process::exit(2);
+        let planner: Box<dyn Planner> = match kind_by_name(&name) {
+            // the one planner the flags above tune
+            Some(PlannerKind::Astar) => Box::new(AStarPlanner::new(cfg)),
+            Some(kind) => planner(kind),
+            None => {
+                eprintln!("unknown planner {name}");
+                std::process::exit(2);
+            }
         };
         let t0 = Instant::now();
         let report = match study::run(&base, &fields, diameter, planner.as_ref(), |_, _| {}) {

@@ -261,7 +261,7 @@ fn meet(
 
 impl Planner for AStarPlanner {
     fn name(&self) -> &'static str {
-        "astar"
+        srs_msgs::PlannerKind::Astar.as_str()
     }
 
     fn plan(&self, problem: &Problem) -> Result<Plan, PlanError> {

@@ -27,6 +27,7 @@ pub mod geometry;
 pub mod msgs;
 pub mod paper;
 mod plan;
+pub mod registry;
 pub mod study;
 pub mod svg;
 
@@ -34,8 +35,9 @@ pub use astar::{AStarConfig, AStarPlanner};
 pub use dubins::dubins_length;
 pub use geometry::{Footprint, Pose, World, step_pose, wrap_angle};
 pub use paper::{PaperConfig, PaperPlanner};
-pub use plan::{PLANNER_NAMES, Plan, PlanError, PlanSegment, Planner, Problem, planner_by_name};
-pub use srs_msgs::{MAX_OBSTACLES, MAX_PATH_NODES};
+pub use plan::{Plan, PlanError, PlanSegment, Planner, Problem};
+pub use registry::{PLANNER_KINDS, PLANNER_NAMES, kind_by_name, planner, planner_by_name};
+pub use srs_msgs::{MAX_OBSTACLES, MAX_PATH_NODES, PlannerKind};
 
 #[cfg(test)]
 mod tests;

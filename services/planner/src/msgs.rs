@@ -17,7 +17,7 @@ use srs_msgs::{
 use srs_scenario::{Arena, BoxModel, CalibrationRow, Obstacle, Robot, RobotParams, Scenario};
 
 use crate::geometry::{Footprint, Pose};
-use crate::plan::{Plan, PlanError, Problem, planner_by_name};
+use crate::plan::{Plan, PlanError, Problem};
 
 fn invalid(field: &str, message: impl std::fmt::Display) -> PlanError {
     PlanError::Invalid(format!("{field}: {message}"))
@@ -299,9 +299,7 @@ pub fn serve(req: &PlanRequest, default_limit: Duration) -> Path {
                 .time_limit
                 .map_or(default_limit, |t| t.min(default_limit)),
         );
-        let planner = planner_by_name(kind.as_str())
-            .ok_or_else(|| invalid("planner", format!("{} is not built in", kind.as_str())))?;
-        let plan = planner.plan(&problem)?;
+        let plan = crate::registry::planner(kind).plan(&problem)?;
         path_from_plan(req.request_id, kind, &plan, t0.elapsed().as_secs_f64())
     });
     let mut path = match result {

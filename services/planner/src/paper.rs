@@ -100,7 +100,7 @@ struct Tree {
 
 impl Planner for PaperPlanner {
     fn name(&self) -> &'static str {
-        "paper"
+        srs_msgs::PlannerKind::Paper.as_str()
     }
 
     fn plan(&self, problem: &Problem) -> Result<Plan, PlanError> {

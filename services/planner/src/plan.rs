@@ -306,18 +306,6 @@ pub trait Planner: Send + Sync {
     fn plan(&self, problem: &Problem) -> Result<Plan, PlanError>;
 }
 
-/// Planners by name (`paper`, `astar`) with default settings.
-pub fn planner_by_name(name: &str) -> Option<Box<dyn Planner>> {
-    match name {
-        "paper" => Some(Box::new(crate::paper::PaperPlanner::default())),
-        "astar" => Some(Box::new(crate::astar::AStarPlanner::default())),
-        _ => None,
-    }
-}
-
-/// Names accepted by [`planner_by_name`].
-pub const PLANNER_NAMES: [&str; 2] = ["paper", "astar"];
-
 // ---------------------------------------------------------------------------------------------
 // Shared search machinery.
 

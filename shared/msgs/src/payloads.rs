@@ -407,7 +407,7 @@ impl PlannerKind {
             _ => None,
         }
     }
-    pub fn as_str(self) -> &'static str {
+    pub const fn as_str(self) -> &'static str {
         match self {
             Self::Astar => "astar",
             Self::Paper => "paper",

@@ -1,4 +1,5 @@
 use super::*;
+use crate::planner_by_name;
 use proptest::prelude::*;
 use srs_msgs::PathStatus;
 
