@@ -4,8 +4,8 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
+use srs_planner::PlannerKind;
 use srs_planner::study::{self, Report, Row};
-use srs_planner::{Planner, planner_by_name};
 use srs_scenario::{Obstacles, Scenario, fields_from_json};
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -47,10 +47,10 @@ pub fn run(a: &CmdArgs) -> Result<()> {
             bail!("fields file {}: instances is empty", path.display());
         }
     }
-    let names: &[&str] = match a.planner {
-        Which::Astar => &["astar"],
-        Which::Paper => &["paper"],
-        Which::Both => &["astar", "paper"],
+    let kinds: &[PlannerKind] = match a.planner {
+        Which::Astar => &[PlannerKind::Astar],
+        Which::Paper => &[PlannerKind::Paper],
+        Which::Both => &[PlannerKind::Astar, PlannerKind::Paper],
     };
     let grid = match &scenario.obstacles {
         Some(Obstacles::Grid(g)) => g.slots().len(),
@@ -67,7 +67,7 @@ pub fn run(a: &CmdArgs) -> Result<()> {
             .map_or("none".to_string(), |t| format!("{} s", t.as_secs_f64()))
     );
 
-    let total = (fields.len() * names.len()) as u64;
+    let total = (fields.len() * kinds.len()) as u64;
     let bar = indicatif::ProgressBar::new(total);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{msg:>6} [{bar:40}] {pos}/{len} plans ({eta})")
@@ -75,9 +75,10 @@ pub fn run(a: &CmdArgs) -> Result<()> {
     );
     let mut reports = Vec::new();
     let mut wall = Vec::new();
-    for name in names {
-        let planner: Box<dyn Planner> = planner_by_name(name).context("planner not built in")?;
-        bar.set_message(*name);
+    for &kind in kinds {
+        let name = kind.as_str();
+        let planner = srs_planner::planner(kind);
+        bar.set_message(name);
         let t0 = Instant::now();
         let report = study::run(&base, &fields, diameter, planner.as_ref(), |_, _| {
             bar.inc(1)

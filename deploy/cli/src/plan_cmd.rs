@@ -4,7 +4,7 @@
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use serde_json::json;
-use srs_planner::{Plan, Problem, planner_by_name, svg::plan_svg, wrap_angle};
+use srs_planner::{Plan, PlannerKind, Problem, svg::plan_svg, wrap_angle};
 use srs_scenario::Obstacles;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -18,10 +18,10 @@ pub enum PlannerName {
 }
 
 impl PlannerName {
-    pub fn as_str(self) -> &'static str {
+    pub fn kind(self) -> PlannerKind {
         match self {
-            PlannerName::Astar => "astar",
-            PlannerName::Paper => "paper",
+            PlannerName::Astar => PlannerKind::Astar,
+            PlannerName::Paper => PlannerKind::Paper,
         }
     }
 }
@@ -61,8 +61,8 @@ pub fn run(a: &CmdArgs) -> Result<()> {
             a.scenario.display()
         );
     }
-    let name = a.planner.as_str();
-    let planner = planner_by_name(name).context("planner not built in")?;
+    let name = a.planner.kind().as_str();
+    let planner = srs_planner::planner(a.planner.kind());
     let out = a
         .out
         .clone()
