@@ -6,8 +6,8 @@
 use crate::harness::{Harness, Law};
 use anyhow::Result;
 use srs_controller::ControllerConfig;
-use srs_geom::{Circle, Point2, fit_circle};
-use srs_msgs::{Steering, TrackStatus, wrap_angle};
+use srs_geom::{Circle, Point2, fit_circle, wrap_angle};
+use srs_msgs::{Steering, TrackStatus};
 use srs_sim::{Pose, SimParams};
 
 /// Paper Table 3: (offset, speed m/s, left m, right m, radius m), left as the paper prints it

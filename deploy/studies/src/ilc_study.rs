@@ -10,7 +10,7 @@ use crate::harness::{Harness, Law};
 use anyhow::{Result, bail};
 use srs_control::ilc::IlcStage;
 use srs_controller::ControllerConfig;
-use srs_msgs::wrap_angle;
+use srs_geom::wrap_angle;
 use srs_scenario::Scenario;
 use srs_sim::{Pose, SimParams};
 
