@@ -1,7 +1,7 @@
 //! Typed publish/subscribe ports over iceoryx2 with the header and event plumbing done once.
 
 use crate::clock::now_ns;
-use anyhow::{Context, Result, anyhow};
+use crate::error::{OpenError, ReceiveError, SendError};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -16,13 +16,16 @@ use std::cell::Cell;
 use std::rc::Rc;
 
 /// An iceoryx2 config whose `global.prefix` isolates this pipeline (or test) from every other.
-pub fn iox_config(prefix: &str) -> Result<Config> {
+pub fn iox_config(prefix: &str) -> Result<Config, OpenError> {
     // Before the first `global_config()`, which warns that no config file exists (expected here).
     crate::prefix::validate_prefix(prefix)?;
     iceoryx2::prelude::set_log_level_from_env_or(LogLevel::Error);
     let mut cfg = Config::global_config().clone();
-    cfg.global.prefix = FileName::new(prefix.as_bytes())
-        .map_err(|e| anyhow!("prefix {prefix:?} is not allowed: iceoryx2 refuses it ({e:?})"))?;
+    cfg.global.prefix =
+        FileName::new(prefix.as_bytes()).map_err(|cause| OpenError::PrefixName {
+            prefix: prefix.to_owned(),
+            cause,
+        })?;
     Ok(cfg)
 }
 
@@ -30,7 +33,7 @@ pub fn iox_config(prefix: &str) -> Result<Config> {
 pub fn open_pubsub<M: Message>(
     node: &Node<ipc::Service>,
     snake: u16,
-) -> Result<PubSubFactory<ipc::Service, M, ()>> {
+) -> Result<PubSubFactory<ipc::Service, M, ()>, OpenError> {
     let name = M::TOPIC.service_name(snake);
     let q = M::TOPIC.qos();
     node.service_builder(&service_name(&name)?)
@@ -42,56 +45,32 @@ pub fn open_pubsub<M: Message>(
         .history_size(q.history)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|e| anyhow!("{e:?}"))
-        .with_context(|| {
-            format!(
-                "opening service {name} as {} ({} bytes){}",
-                srs_msgs::type_name_of::<M>(),
-                core::mem::size_of::<M>(),
-                file_limit_hint()
+        .map_err(|e| {
+            OpenError::iceoryx(
+                format!(
+                    "opening service {name} as {} ({} bytes)",
+                    srs_msgs::type_name_of::<M>(),
+                    core::mem::size_of::<M>(),
+                ),
+                e,
             )
         })
 }
 
-/// Why an open may have failed when iceoryx2 says only `InternalFailure`: every service and
-/// port holds descriptors (a relay for a thousand snakes holds about twenty thousand).
-fn file_limit_hint() -> String {
-    // At the limit, listing the descriptors needs one more and fails with EMFILE itself.
-    let open = match std::fs::read_dir("/proc/self/fd") {
-        Ok(d) => Some(d.count() as u64),
-        Err(e) if e.raw_os_error() == Some(libc::EMFILE) => None,
-        Err(_) => return String::new(),
-    };
-    let mut lim = libc::rlimit {
-        rlim_cur: 0,
-        rlim_max: 0,
-    };
-    // SAFETY: getrlimit writes into the struct we own.
-    if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) } != 0 {
-        return String::new();
-    }
-    match open {
-        Some(n) if n + 64 < lim.rlim_cur => String::new(),
-        Some(n) => format!(
-            "; this process has {n} files open of its limit of {} (`ulimit -n`, hard limit {})",
-            lim.rlim_cur, lim.rlim_max
-        ),
-        None => format!(
-            "; this process has used all {} files it may open (`ulimit -n`, hard limit {})",
-            lim.rlim_cur, lim.rlim_max
-        ),
-    }
+fn service_name(name: &str) -> Result<ServiceName, OpenError> {
+    ServiceName::new(name).map_err(|cause| OpenError::ServiceName {
+        name: name.to_owned(),
+        cause,
+    })
 }
 
-fn service_name(name: &str) -> Result<ServiceName> {
-    ServiceName::new(name).map_err(|e| anyhow!("bad service name {name:?}: {e:?}"))
-}
-
-fn open_event(
+/// Opens (or creates) the event service that wakes the subscribers of a topic in event mode
+/// (`srs/<snake>/<topic>/event`), with the port limits of the topic's QoS.
+pub fn open_event(
     node: &Node<ipc::Service>,
     topic: Topic,
     snake: u16,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>> {
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, OpenError> {
     let name = topic.event_name(snake);
     let q = topic.qos();
     node.service_builder(&service_name(&name)?)
@@ -100,8 +79,7 @@ fn open_event(
         .max_listeners(q.max_subscribers)
         .max_nodes(q.max_nodes)
         .open_or_create()
-        .map_err(|e| anyhow!("{e:?}"))
-        .with_context(|| format!("opening event service {name}{}", file_limit_hint()))
+        .map_err(|e| OpenError::iceoryx(format!("opening event service {name}"), e))
 }
 
 /// Message counters shared by a shell and the ports it made (reported in the heartbeat).
@@ -132,33 +110,22 @@ impl<M: Message> Pub<M> {
         snake: u16,
         notify: bool,
         counters: Rc<Counters>,
-    ) -> Result<Self> {
+    ) -> Result<Self, OpenError> {
         let service = open_pubsub::<M>(node, snake)?;
-        let publisher = service
-            .publisher_builder()
-            .create()
-            .map_err(|e| anyhow!("{e:?}"))
-            .with_context(|| {
-                format!(
-                    "creating a publisher on {}{}",
-                    M::TOPIC.service_name(snake),
-                    file_limit_hint()
-                )
-            })?;
+        let publisher = service.publisher_builder().create().map_err(|e| {
+            OpenError::iceoryx(
+                format!("creating a publisher on {}", M::TOPIC.service_name(snake)),
+                e,
+            )
+        })?;
         let notifier = if notify {
             let ev = open_event(node, M::TOPIC, snake)?;
-            Some(
-                ev.notifier_builder()
-                    .create()
-                    .map_err(|e| anyhow!("{e:?}"))
-                    .with_context(|| {
-                        format!(
-                            "creating a notifier on {}{}",
-                            M::TOPIC.event_name(snake),
-                            file_limit_hint()
-                        )
-                    })?,
-            )
+            Some(ev.notifier_builder().create().map_err(|e| {
+                OpenError::iceoryx(
+                    format!("creating a notifier on {}", M::TOPIC.event_name(snake)),
+                    e,
+                )
+            })?)
         } else {
             None
         };
@@ -190,16 +157,19 @@ impl<M: Message> Pub<M> {
     }
 
     /// Publishes `msg` stamped now; `origin_ns` is kept when set, else it becomes the stamp.
-    pub fn send(&mut self, msg: M) -> Result<u64> {
+    pub fn send(&mut self, msg: M) -> Result<u64, SendError> {
         self.send_at(msg, now_ns())
     }
 
     /// Publishes `msg` with the given stamp (sim time in a faster-than-real-time run).
-    pub fn send_at(&mut self, msg: M, stamp_ns: u64) -> Result<u64> {
+    pub fn send_at(&mut self, msg: M, stamp_ns: u64) -> Result<u64, SendError> {
         let sample = self
             .publisher
             .loan_uninit()
-            .map_err(|e| anyhow!("loaning a sample on {}: {e:?}", M::TOPIC))?;
+            .map_err(|cause| SendError::Loan {
+                topic: M::TOPIC,
+                cause,
+            })?;
         let mut sample = sample.write_payload(msg);
         self.stamp(sample.payload_mut().header_mut(), stamp_ns);
         self.deliver(sample)
@@ -209,14 +179,17 @@ impl<M: Message> Pub<M> {
     /// nothing of the payload is copied, so a megabyte costs what a header does. `fill` sees
     /// the bytes an earlier message of this service left in the sample (or zeros) and must set
     /// every field the receivers read; the header is set here, after `fill`.
-    pub fn send_in_place(&mut self, fill: impl FnOnce(&mut M)) -> Result<u64>
+    pub fn send_in_place(&mut self, fill: impl FnOnce(&mut M)) -> Result<u64, SendError>
     where
         M: Plain,
     {
         let sample = self
             .publisher
             .loan_uninit()
-            .map_err(|e| anyhow!("loaning a sample on {}: {e:?}", M::TOPIC))?;
+            .map_err(|cause| SendError::Loan {
+                topic: M::TOPIC,
+                cause,
+            })?;
         // SAFETY: the sample lies in the service's shared-memory segment, whose bytes are zero
         // from the OS or left by an earlier `M`; as `M: Plain`, any bytes are a valid `M`.
         let mut sample = unsafe { sample.assume_init() };
@@ -237,13 +210,16 @@ impl<M: Message> Pub<M> {
         }
     }
 
-    fn deliver(&mut self, sample: SampleMut<ipc::Service, M, ()>) -> Result<u64> {
-        sample
-            .send()
-            .map_err(|e| anyhow!("sending on {}: {e:?}", M::TOPIC))?;
+    fn deliver(&mut self, sample: SampleMut<ipc::Service, M, ()>) -> Result<u64, SendError> {
+        sample.send().map_err(|cause| SendError::Send {
+            topic: M::TOPIC,
+            cause,
+        })?;
         if let Some(n) = &self.notifier {
-            n.notify()
-                .map_err(|e| anyhow!("notifying {}: {e:?}", M::TOPIC))?;
+            n.notify().map_err(|cause| SendError::Notify {
+                topic: M::TOPIC,
+                cause,
+            })?;
         }
         self.counters.msgs_out.set(self.counters.msgs_out.get() + 1);
         Ok(self.seq)
@@ -298,7 +274,7 @@ impl<M: Message> core::ops::Deref for Received<M> {
 
 impl<M: Message> Sub<M> {
     /// A subscriber outside a shell (tools such as `srs echo`), without event wake-ups.
-    pub fn open(node: &Node<ipc::Service>, snake: u16) -> Result<Self> {
+    pub fn open(node: &Node<ipc::Service>, snake: u16) -> Result<Self, OpenError> {
         Ok(Self::with_listener(node, snake, false, Rc::default())?.0)
     }
 
@@ -307,33 +283,22 @@ impl<M: Message> Sub<M> {
         snake: u16,
         listen: bool,
         counters: Rc<Counters>,
-    ) -> Result<(Self, Option<Listener<ipc::Service>>)> {
+    ) -> Result<(Self, Option<Listener<ipc::Service>>), OpenError> {
         let service = open_pubsub::<M>(node, snake)?;
-        let subscriber = service
-            .subscriber_builder()
-            .create()
-            .map_err(|e| anyhow!("{e:?}"))
-            .with_context(|| {
-                format!(
-                    "creating a subscriber on {}{}",
-                    M::TOPIC.service_name(snake),
-                    file_limit_hint()
-                )
-            })?;
+        let subscriber = service.subscriber_builder().create().map_err(|e| {
+            OpenError::iceoryx(
+                format!("creating a subscriber on {}", M::TOPIC.service_name(snake)),
+                e,
+            )
+        })?;
         let listener = if listen {
             let ev = open_event(node, M::TOPIC, snake)?;
-            Some(
-                ev.listener_builder()
-                    .create()
-                    .map_err(|e| anyhow!("{e:?}"))
-                    .with_context(|| {
-                        format!(
-                            "creating a listener on {}{}",
-                            M::TOPIC.event_name(snake),
-                            file_limit_hint()
-                        )
-                    })?,
-            )
+            Some(ev.listener_builder().create().map_err(|e| {
+                OpenError::iceoryx(
+                    format!("creating a listener on {}", M::TOPIC.event_name(snake)),
+                    e,
+                )
+            })?)
         } else {
             None
         };
@@ -351,17 +316,17 @@ impl<M: Message> Sub<M> {
     }
 
     /// The next sample, if any, copied out.
-    pub fn recv(&mut self) -> Result<Option<M>> {
+    pub fn recv(&mut self) -> Result<Option<M>, ReceiveError> {
         Ok(self.recv_ref()?.map(|s| *s))
     }
 
     /// The next sample, if any, read in place in shared memory (no copy of the payload); the
     /// publisher's chunk returns to it when the `Received` is dropped.
-    pub fn recv_ref(&mut self) -> Result<Option<Received<M>>> {
-        let Some(sample) = self
-            .subscriber
-            .receive()
-            .map_err(|e| anyhow!("receiving on {}: {e:?}", M::TOPIC))?
+    pub fn recv_ref(&mut self) -> Result<Option<Received<M>>, ReceiveError> {
+        let Some(sample) = self.subscriber.receive().map_err(|cause| ReceiveError {
+            topic: M::TOPIC,
+            cause,
+        })?
         else {
             return Ok(None);
         };
@@ -370,7 +335,7 @@ impl<M: Message> Sub<M> {
     }
 
     /// Drains the queue and returns the newest sample, if any arrived.
-    pub fn latest(&mut self) -> Result<Option<M>> {
+    pub fn latest(&mut self) -> Result<Option<M>, ReceiveError> {
         let mut last = None;
         while let Some(m) = self.recv()? {
             last = Some(m);

@@ -2,6 +2,7 @@
 
 use crate::args::{CommonArgs, LogFormat, WaitMode};
 use crate::clock::now_ns;
+use crate::error::OpenError;
 use crate::ports::{Counters, Pub, Refresh, Sub, iox_config};
 use crate::waitset::Attached;
 use anyhow::{Context, Result, anyhow};
@@ -184,11 +185,11 @@ impl Shell {
         self.tick = tick.min(HEARTBEAT_PERIOD);
     }
 
-    pub fn publisher<M: Message>(&self) -> Result<Pub<M>> {
+    pub fn publisher<M: Message>(&self) -> Result<Pub<M>, OpenError> {
         self.publisher_for(self.args.snake)
     }
 
-    pub fn publisher_for<M: Message>(&self, snake: u16) -> Result<Pub<M>> {
+    pub fn publisher_for<M: Message>(&self, snake: u16) -> Result<Pub<M>, OpenError> {
         let p = Pub::new(
             &self.node,
             snake,
@@ -199,12 +200,12 @@ impl Shell {
         Ok(p)
     }
 
-    pub fn subscriber<M: Message>(&mut self) -> Result<Sub<M>> {
+    pub fn subscriber<M: Message>(&mut self) -> Result<Sub<M>, OpenError> {
         self.subscriber_for(self.args.snake)
     }
 
     /// A subscriber whose arrivals wake the loop in event mode.
-    pub fn subscriber_for<M: Message>(&mut self, snake: u16) -> Result<Sub<M>> {
+    pub fn subscriber_for<M: Message>(&mut self, snake: u16) -> Result<Sub<M>, OpenError> {
         let (mut sub, listener) = Sub::with_listener(
             &self.node,
             snake,

@@ -4,7 +4,12 @@ use srs_runtime::msgs::Telemetry;
 mod common;
 
 use common::PrefixGuard;
-use srs_runtime::{CommonArgs, Flow, Shell, WaitMode};
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
+use srs_runtime::msgs::Message;
+use srs_runtime::{CommonArgs, Flow, IoxOpenError, OpenError, Shell, WaitMode, open_pubsub};
 use std::time::{Duration, Instant};
 
 /// The test's arguments, and the guard that cleans its prefix up after the shell is gone.
@@ -153,7 +158,8 @@ fn running_out_of_files_is_named() {
             match shell.subscriber_for::<Telemetry>(snake) {
                 Ok(s) => subs.push(s),
                 Err(e) => {
-                    println!("CHILD ERROR: {e:#}");
+                    let typed = matches!(e, OpenError::FileLimit { .. });
+                    println!("CHILD ERROR: {e:#} [FileLimit: {typed}]");
                     return;
                 }
             }
@@ -174,5 +180,44 @@ fn running_out_of_files_is_named() {
     assert!(
         line.contains("`ulimit -n`") && line.contains("128"),
         "the limit is not named: {line}"
+    );
+    assert!(
+        line.contains("[FileLimit: true]"),
+        "not an OpenError::FileLimit: {line}"
+    );
+}
+
+/// A service of the same name but another payload type is refused with iceoryx2's own error,
+/// kept in the `OpenError` (not flattened into a string), and the message names the service.
+#[test]
+fn a_type_mismatch_is_a_typed_open_error() {
+    let (_guard, a) = args("mismatch", WaitMode::Poll);
+    let shell = Shell::new("test", "mismatch", &a).unwrap();
+    let name = ServiceName::new(&Telemetry::TOPIC.service_name(0)).unwrap();
+    let _other = shell
+        .node()
+        .service_builder(&name)
+        .publish_subscribe::<u64>()
+        .create()
+        .unwrap();
+    let err = match open_pubsub::<Telemetry>(shell.node(), 0) {
+        Ok(_) => panic!("opened srs/0/telemetry as Telemetry over a u64 service"),
+        Err(e) => e,
+    };
+    assert!(
+        matches!(
+            err.iceoryx_error(),
+            Some(IoxOpenError::PubSub(
+                PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                    PublishSubscribeOpenError::IncompatibleTypes
+                )
+            ))
+        ),
+        "{err:?}"
+    );
+    let text = err.to_string();
+    assert!(
+        text.contains("srs/0/telemetry") && text.contains("IncompatibleTypes"),
+        "{text}"
     );
 }

@@ -109,7 +109,7 @@ impl Tap {
             states: snakes
                 .iter()
                 .map(|&s| shell.subscriber_for::<SnakeState>(s))
-                .collect::<Result<_>>()?,
+                .collect::<Result<_, _>>()?,
             published: (0..n).map(|_| OriginRing::new(RING)).collect(),
             stamped: (0..n).map(|_| OriginRing::new(RING)).collect(),
             seen: vec![0; n],
@@ -210,11 +210,11 @@ pub fn source<M: LoadPayload>(common: &CommonArgs, o: &SourceOpts) -> Result<()>
     let mut telemetry = snakes
         .iter()
         .map(|&s| shell.publisher_for::<M>(s))
-        .collect::<Result<Vec<Pub<M>>>>()?;
+        .collect::<Result<Vec<Pub<M>>, _>>()?;
     let mut commands = snakes
         .iter()
         .map(|&s| shell.subscriber_for::<GaitCommand>(s))
-        .collect::<Result<Vec<Sub<GaitCommand>>>>()?;
+        .collect::<Result<Vec<Sub<GaitCommand>>, _>>()?;
     let mut tap = if o.tap_state {
         Some(Tap::open(&mut shell, &snakes)?)
     } else {
@@ -448,11 +448,11 @@ pub fn echo<M: LoadPayload>(common: &CommonArgs, o: &EchoOpts) -> Result<()> {
     let mut telemetry = snakes
         .iter()
         .map(|&s| shell.subscriber_for::<M>(s))
-        .collect::<Result<Vec<Sub<M>>>>()?;
+        .collect::<Result<Vec<Sub<M>>, _>>()?;
     let mut commands = snakes
         .iter()
         .map(|&s| shell.publisher_for::<GaitCommand>(s))
-        .collect::<Result<Vec<Pub<GaitCommand>>>>()?;
+        .collect::<Result<Vec<Pub<GaitCommand>>, _>>()?;
     let mut corrupt = vec![0u64; snakes.len()];
     let (mut hop, mut transport) = (histogram(), histogram());
     shell.run(|ctx| {

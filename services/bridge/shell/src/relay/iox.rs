@@ -3,9 +3,7 @@
 use anyhow::{Context, Result, anyhow};
 use iceoryx2::port::port_name::PortName;
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use srs_runtime::iox_config;
-use srs_runtime::msgs::Topic;
 
 /// A node of its own for a relay thread (iceoryx2 nodes and ports stay on the thread that made
 /// them).
@@ -19,26 +17,10 @@ pub fn node(prefix: &str, name: &str) -> Result<Node<ipc::Service>> {
         .with_context(|| format!("creating iceoryx2 node {name} in prefix {prefix:?}"))
 }
 
-/// The event service that wakes subscribers of a topic in event mode, with the settings the
-/// runtime's ports use (a service is opened with settings no larger than it was created with).
-pub fn event(
-    node: &Node<ipc::Service>,
-    topic: Topic,
-    snake: u16,
-) -> Result<EventFactory<ipc::Service>> {
-    let name = topic.event_name(snake);
-    let q = topic.qos();
-    node.service_builder(
-        &ServiceName::new(&name).map_err(|e| anyhow!("bad service name {name:?}: {e:?}"))?,
-    )
-    .event()
-    .max_notifiers(q.max_publishers)
-    .max_listeners(q.max_subscribers)
-    .max_nodes(q.max_nodes)
-    .open_or_create()
-    .map_err(|e| anyhow!("{e:?}"))
-    .with_context(|| format!("opening event service {name}"))
-}
+/// The event service that wakes subscribers of a topic in event mode: the runtime's, so the
+/// settings are the ones its ports use (a service is opened with settings no larger than it was
+/// created with).
+pub use srs_runtime::open_event as event;
 
 pub fn port_name(name: &str) -> Result<PortName> {
     PortName::new(name).map_err(|e| anyhow!("bad port name {name:?}: {e:?}"))
