@@ -596,7 +596,7 @@ pub fn decode_checkpoint(
         why,
     };
     srs_msgs::files::check_version(&value, CHECKPOINT_VERSION)
-        .map_err(|v| refused(ResumeError::Version(v)))?;
+        .map_err(|v| refused(ResumeError::Version(v.found)))?;
     let c: Checkpoint =
         serde_json::from_value(value).map_err(|e| refused(ResumeError::Format(e.to_string())))?;
     c.resume(ctx)

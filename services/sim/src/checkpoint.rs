@@ -155,7 +155,8 @@ pub fn decode(value: serde_json::Value, run: &SimRun) -> Result<SimCheckpoint, C
         snake: run.snake,
         why,
     };
-    srs_msgs::files::check_version(&value, VERSION).map_err(|v| refused(Refusal::Version(v)))?;
+    srs_msgs::files::check_version(&value, VERSION)
+        .map_err(|v| refused(Refusal::Version(v.found)))?;
     let c: SimCheckpoint =
         serde_json::from_value(value).map_err(|e| refused(Refusal::Format(e.to_string())))?;
     c.validate(run)?;

@@ -381,7 +381,7 @@ pub fn decode_checkpoint(
         why,
     };
     srs_msgs::files::check_version(&value, CHECKPOINT_VERSION)
-        .map_err(|v| refused(Refusal::Version(v)))?;
+        .map_err(|v| refused(Refusal::Version(v.found)))?;
     let c: Checkpoint =
         serde_json::from_value(value).map_err(|e| refused(Refusal::Format(e.to_string())))?;
     c.validate(ctx)?;

@@ -134,20 +134,40 @@ impl std::fmt::Display for FileId {
     }
 }
 
+/// A versioned file of another version than the one expected.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("version {found}, expected {expected}")]
+pub struct VersionError {
+    /// The version the file has, as written (`missing` when it has none).
+    pub found: String,
+    pub expected: u32,
+}
+
 /// Whether the JSON object `value` says `"version": expected`; otherwise the version it has
 /// (`"missing"` when none), for the refusal. A versioned file is checked for its version before
 /// its fields are parsed: another version may have other fields.
-pub fn check_version(value: &serde_json::Value, expected: u32) -> Result<(), String> {
-    match value.get("version") {
-        Some(v) if v.as_u64() == Some(u64::from(expected)) => Ok(()),
-        Some(v) => Err(v.to_string()),
-        None => Err("missing".into()),
-    }
+pub fn check_version(value: &serde_json::Value, expected: u32) -> Result<(), VersionError> {
+    let found = match value.get("version") {
+        Some(v) if v.as_u64() == Some(u64::from(expected)) => return Ok(()),
+        Some(v) => v.to_string(),
+        None => "missing".into(),
+    };
+    Err(VersionError { found, expected })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn another_version_is_refused_naming_both() {
+        assert_eq!(check_version(&serde_json::json!({"version": 2}), 2), Ok(()));
+        let e = check_version(&serde_json::json!({"version": 3}), 2).unwrap_err();
+        assert_eq!(e.found, "3");
+        assert_eq!(e.to_string(), "version 3, expected 2");
+        let e = check_version(&serde_json::json!({"state": {}}), 2).unwrap_err();
+        assert_eq!(e.found, "missing");
+    }
 
     fn temp(name: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("srs-files-{}-{name}", std::process::id()));
