@@ -21,10 +21,15 @@ pub struct Schedule {
     limit: Option<u64>,
 }
 
+/// A send rate a [`Schedule`] cannot keep.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("rate must be in (0, 1e6] Hz, got {0}")]
+pub struct RateError(pub f64);
+
 impl Schedule {
-    pub fn new(start_ns: u64, rate_hz: f64) -> Result<Self, String> {
+    pub fn new(start_ns: u64, rate_hz: f64) -> Result<Self, RateError> {
         if !(rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= 1.0e6) {
-            return Err(format!("rate must be in (0, 1e6] Hz, got {rate_hz}"));
+            return Err(RateError(rate_hz));
         }
         Ok(Self {
             start_ns,
