@@ -35,7 +35,7 @@ pub use astar::{AStarConfig, AStarPlanner};
 pub use dubins::dubins_length;
 pub use geometry::{Footprint, Pose, World, step_pose, wrap_angle};
 pub use paper::{PaperConfig, PaperPlanner};
-pub use plan::{Plan, PlanError, PlanSegment, Planner, Problem};
+pub use plan::{Plan, PlanError, PlanSegment, Planner, Problem, VerifyError};
 pub use registry::{PLANNER_KINDS, PLANNER_NAMES, kind_by_name, planner, planner_by_name};
 pub use srs_msgs::{MAX_OBSTACLES, MAX_PATH_NODES, PlannerKind};
 

@@ -263,15 +263,15 @@ impl Plan {
 
     /// Independent check of a plan against its request: capacity, start, continuity of every
     /// primitive (Eq. 6), collision of every box (joining one included), end within tolerances.
-    pub fn verify(&self, problem: &Problem) -> Result<(), String> {
+    pub fn verify(&self, problem: &Problem) -> Result<(), VerifyError> {
         if self.poses.is_empty() || self.poses.len() > MAX_PATH_NODES {
-            return Err(format!("{} nodes", self.poses.len()));
+            return Err(VerifyError::NodeCount(self.poses.len()));
         }
         if self.segments.len() + 1 != self.poses.len() || self.times.len() != self.poses.len() {
-            return Err("inconsistent lengths".into());
+            return Err(VerifyError::Lengths);
         }
         if self.poses[0].distance(&problem.start) > 1e-9 {
-            return Err("does not begin at the start".into());
+            return Err(VerifyError::Start);
         }
         for (i, s) in self.segments.iter().enumerate() {
             let a = self.poses[i];
@@ -279,25 +279,46 @@ impl Plan {
             if !s.join {
                 let e = crate::geometry::step_pose(a, s.alpha, s.length);
                 if e.distance(&b) > 1e-6 || wrap_angle(e.theta - b.theta).abs() > 1e-6 {
-                    return Err(format!("segment {i} does not end at node {}", i + 1));
+                    return Err(VerifyError::Discontinuous(i));
                 }
             } else if a.distance(&b) > problem.position_tolerance + 1e-9
                 || wrap_angle(a.theta - b.theta).abs() > problem.heading_tolerance + 1e-9
             {
-                return Err(format!("join {i} exceeds the connection tolerances"));
+                return Err(VerifyError::Join(i));
             }
             if problem.world.collides(&self.footprint(i)) {
-                return Err(format!("segment {i} collides"));
+                return Err(VerifyError::Collision(i));
             }
         }
         let end = self.end();
         if end.distance(&problem.goal) > problem.position_tolerance + 1e-9
             || wrap_angle(end.theta - problem.goal.theta).abs() > problem.heading_tolerance + 1e-9
         {
-            return Err(format!("ends at {end:?}, not within tolerance of the goal"));
+            return Err(VerifyError::Goal(end));
         }
         Ok(())
     }
+}
+
+/// Why [`Plan::verify`] rejects a plan (a planner bug: a planner returns only verified plans).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum VerifyError {
+    #[error("{0} nodes")]
+    NodeCount(usize),
+    #[error("inconsistent lengths")]
+    Lengths,
+    #[error("does not begin at the start")]
+    Start,
+    /// Segment `i` (a primitive of Eq. 6) does not end at node `i + 1`.
+    #[error("segment {0} does not end at node {next}", next = .0 + 1)]
+    Discontinuous(usize),
+    #[error("join {0} exceeds the connection tolerances")]
+    Join(usize),
+    #[error("segment {0} collides")]
+    Collision(usize),
+    /// The plan ends at this pose.
+    #[error("ends at {0:?}, not within tolerance of the goal")]
+    Goal(Pose),
 }
 
 /// A path planner over the motion primitives of Eq. 6.
