@@ -101,6 +101,11 @@ pub struct Owners {
     owner: HashMap<(Topic, u16), (String, u64)>,
 }
 
+/// Another station supplies the (topic, snake) a sample claimed: the station's name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("station {0} already supplies it (snake ids must be unique across stations)")]
+pub struct AlreadySupplied(pub String);
+
 impl Owners {
     /// Ok when `station` may supply (topic, snake) now; else the station that does.
     pub fn claim(
@@ -110,13 +115,15 @@ impl Owners {
         station: &str,
         now_ns: u64,
         hold_ns: u64,
-    ) -> Result<(), String> {
+    ) -> Result<(), AlreadySupplied> {
         match self.owner.get_mut(&(topic, snake)) {
             Some((s, last)) if s == station => {
                 *last = now_ns;
                 Ok(())
             }
-            Some((s, last)) if now_ns.saturating_sub(*last) <= hold_ns => Err(s.clone()),
+            Some((s, last)) if now_ns.saturating_sub(*last) <= hold_ns => {
+                Err(AlreadySupplied(s.clone()))
+            }
             _ => {
                 self.owner
                     .insert((topic, snake), (station.to_owned(), now_ns));
@@ -183,11 +190,17 @@ mod tests {
         let mut o = Owners::default();
         let hold = 100;
         assert_eq!(o.claim(Topic::State, 0, "a", 0, hold), Ok(()));
-        assert_eq!(o.claim(Topic::State, 0, "b", 50, hold), Err("a".into()));
+        assert_eq!(
+            o.claim(Topic::State, 0, "b", 50, hold),
+            Err(AlreadySupplied("a".into()))
+        );
         assert_eq!(o.claim(Topic::State, 1, "b", 50, hold), Ok(()));
         assert_eq!(o.claim(Topic::State, 0, "a", 120, hold), Ok(()));
         // a falls silent past the hold time: b takes over.
         assert_eq!(o.claim(Topic::State, 0, "b", 221, hold), Ok(()));
-        assert_eq!(o.claim(Topic::State, 0, "a", 230, hold), Err("b".into()));
+        assert_eq!(
+            o.claim(Topic::State, 0, "a", 230, hold),
+            Err(AlreadySupplied("b".into()))
+        );
     }
 }

@@ -315,11 +315,7 @@ fn on_sample(
         st.owners
             .claim(k.topic, k.snake, k.station, t, OWNER_HOLD.as_nanos() as u64)
             .map(|()| a)
-            .map_err(|owner| {
-                format!(
-                    "station {owner} already supplies it (snake ids must be unique across stations)"
-                )
-            })
+            .map_err(|e| e.to_string())
     });
     let a = match admitted {
         Ok(a) => a,
