@@ -172,12 +172,10 @@ impl Client {
         cfg.validate()?;
         let axes = AxisMap::new(&cfg.axes)?;
         let requested = match &cfg.server.bitstream {
-            Some(b) => Some(
-                codec::parse_version(b).map_err(|message| ConfigError::Invalid {
-                    field: "server.bitstream".into(),
-                    message,
-                })?,
-            ),
+            Some(b) => Some(codec::parse_version(b).map_err(|e| ConfigError::Invalid {
+                field: "server.bitstream".into(),
+                message: e.to_string(),
+            })?),
             None => None,
         };
         let s = &cfg.stream;

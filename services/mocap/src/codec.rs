@@ -27,26 +27,40 @@ pub fn supported(v: Version) -> bool {
     v.validate().is_ok()
 }
 
+/// A NatNet version as written (`--natnet-version`, `server.bitstream`) that is refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum VersionError {
+    #[error("{0:?}: expected MAJOR.MINOR, e.g. \"4.1\"")]
+    Form(String),
+    #[error("{text:?}: {part:?} is not a number 0..=255")]
+    Number { text: String, part: String },
+    #[error(
+        "{text:?}: NatNet {major}.{minor} is not supported; supported: {list}",
+        list = supported_list()
+    )]
+    Unsupported { text: String, major: u8, minor: u8 },
+}
+
 /// `"4.1"` or `"3.1.0.0"` → a supported version.
-pub fn parse_version(s: &str) -> Result<Version, String> {
+pub fn parse_version(s: &str) -> Result<Version, VersionError> {
     let parts: Vec<&str> = s.trim().split('.').collect();
     if parts.len() < 2 || parts.len() > 4 {
-        return Err(format!("{s:?}: expected MAJOR.MINOR, e.g. \"4.1\""));
+        return Err(VersionError::Form(s.to_owned()));
     }
     let mut b = [0u8; 4];
     for (i, p) in parts.iter().enumerate() {
-        b[i] = p
-            .parse()
-            .map_err(|_| format!("{s:?}: {p:?} is not a number 0..=255"))?;
+        b[i] = p.parse().map_err(|_| VersionError::Number {
+            text: s.to_owned(),
+            part: (*p).to_owned(),
+        })?;
     }
     let v = Version::from_bytes(b);
     if !supported(v) {
-        return Err(format!(
-            "{s:?}: NatNet {}.{} is not supported; supported: {}",
-            v.major,
-            v.minor,
-            supported_list()
-        ));
+        return Err(VersionError::Unsupported {
+            text: s.to_owned(),
+            major: v.major,
+            minor: v.minor,
+        });
     }
     Ok(v)
 }

@@ -271,7 +271,8 @@ impl MocapConfig {
         self.stream.validate()?;
         AxisMap::new(&self.axes)?;
         if let Some(b) = &self.server.bitstream {
-            crate::codec::parse_version(b).map_err(|m| invalid("server.bitstream", m))?;
+            crate::codec::parse_version(b)
+                .map_err(|e| invalid("server.bitstream", e.to_string()))?;
         }
         let a = self.server.address;
         if a.is_unspecified() || a.is_multicast() || a.is_broadcast() {

@@ -247,13 +247,21 @@ fn frames_before_the_version_are_refused_clearly() {
 fn versions_parse_and_unsupported_ones_are_named() {
     assert_eq!(codec::parse_version("4.1").unwrap(), V4_1);
     assert_eq!(codec::parse_version("3.0.0.0").unwrap(), V3_0);
-    let e = codec::parse_version("2.10").unwrap_err();
+    let e = codec::parse_version("2.10").unwrap_err().to_string();
     assert!(
         e.contains("not supported") && e.contains("3.0, 3.1, 4.0, 4.1"),
         "{e}"
     );
     assert!(codec::parse_version("four").is_err());
-    assert!(codec::parse_version("4.1.x").unwrap_err().contains("\"x\""));
+    let e = codec::parse_version("4.1.x").unwrap_err();
+    assert_eq!(
+        e,
+        codec::VersionError::Number {
+            text: "4.1.x".into(),
+            part: "x".into()
+        }
+    );
+    assert!(e.to_string().contains("\"x\""));
 }
 
 fn world_points(n: usize, x0: f64) -> Vec<[f64; 2]> {
