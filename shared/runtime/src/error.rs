@@ -9,6 +9,7 @@
 
 use crate::prefix::PrefixError;
 use core::fmt;
+use iceoryx2::node::NodeCreationFailure;
 use iceoryx2::port::listener::ListenerCreateError;
 use iceoryx2::port::notifier::{NotifierCreateError, NotifierNotifyError};
 use iceoryx2::port::publisher::PublisherCreateError;
@@ -20,9 +21,11 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateE
 use iceoryx2::service::service_name::ServiceNameError;
 use srs_msgs::Topic;
 
-/// iceoryx2's error from opening a service or creating a port on it.
+/// iceoryx2's error from creating a node, opening a service or creating a port on it.
 #[derive(Debug, thiserror::Error)]
 pub enum IoxOpenError {
+    #[error(transparent)]
+    Node(#[from] NodeCreationFailure),
     #[error(transparent)]
     PubSub(#[from] PublishSubscribeOpenOrCreateError),
     #[error(transparent)]
@@ -65,7 +68,7 @@ impl fmt::Display for FileUse {
     }
 }
 
-/// A prefix, service or port could not be opened.
+/// A prefix, node, service or port could not be opened.
 #[derive(Debug, thiserror::Error)]
 pub enum OpenError {
     /// The prefix breaks one of the runtime's own rules.
@@ -77,18 +80,24 @@ pub enum OpenError {
         prefix: String,
         cause: SemanticStringError,
     },
+    /// iceoryx2 refuses the name of a node.
+    #[error("bad node name {name:?}: {cause:?}")]
+    NodeName {
+        name: String,
+        cause: SemanticStringError,
+    },
     /// iceoryx2 refuses the name of a service.
     #[error("bad service name {name:?}: {cause:?}")]
     ServiceName {
         name: String,
         cause: ServiceNameError,
     },
-    /// iceoryx2 refused to open the service or create the port, e.g. for a type or QoS mismatch
-    /// with the ports already there, or too many ports.
+    /// iceoryx2 refused to create the node, open the service or create the port, e.g. for a
+    /// type or QoS mismatch with the ports already there, or too many ports.
     #[error("{action}: {cause}")]
     Iceoryx {
-        /// What was being done: `opening service srs/0/state as srs::SnakeState/v1 (… bytes)`,
-        /// `creating a publisher on srs/0/state`, …
+        /// What was being done: `creating iceoryx2 node …`, `opening service srs/0/state as
+        /// srs::SnakeState/v1 (… bytes)`, `creating a publisher on srs/0/state`, …
         action: String,
         cause: IoxOpenError,
     },

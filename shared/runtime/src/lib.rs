@@ -32,7 +32,7 @@ pub use checkpoint::{CHECKPOINT_FORMAT, Checkpoint};
 pub use cleanup::{cleanup_dead_nodes, cleanup_prefix, prefix_files};
 pub use clock::now_ns;
 pub use error::{FileUse, IoxOpenError, OpenError, ReceiveError, SendError};
-pub use ports::{Pub, Received, Sub, SubStats, iox_config, open_event, open_pubsub};
+pub use ports::{Pub, Received, Sub, SubStats, iox_config, open_event, open_node, open_pubsub};
 pub use prefix::{MAX_PREFIX_LEN, PrefixError, parse_prefix, validate_prefix};
 pub use rundir::{
     LOCK_FILE, MAX_FILE_SIZE, PrefixLock, RunDir, RunDirError, run_base, run_dir_path, this_command,

@@ -29,6 +29,25 @@ pub fn iox_config(prefix: &str) -> Result<Config, OpenError> {
     Ok(cfg)
 }
 
+/// Creates the iceoryx2 node `name` in `prefix` (see [`iox_config`]).
+pub fn open_node(prefix: &str, name: &str) -> Result<Node<ipc::Service>, OpenError> {
+    let cfg = iox_config(prefix)?;
+    let node_name = NodeName::new(name).map_err(|cause| OpenError::NodeName {
+        name: name.to_owned(),
+        cause,
+    })?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(&cfg)
+        .create::<ipc::Service>()
+        .map_err(|e| {
+            OpenError::iceoryx(
+                format!("creating iceoryx2 node {name} in prefix {prefix:?}"),
+                e,
+            )
+        })
+}
+
 /// Opens (or creates) the pub/sub service of a topic with the QoS every port must share.
 pub fn open_pubsub<M: Message>(
     node: &Node<ipc::Service>,

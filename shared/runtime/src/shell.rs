@@ -3,7 +3,7 @@
 use crate::args::{CommonArgs, LogFormat, WaitMode};
 use crate::clock::now_ns;
 use crate::error::OpenError;
-use crate::ports::{Counters, Pub, Refresh, Sub, iox_config};
+use crate::ports::{Counters, Pub, Refresh, Sub, open_node};
 use crate::waitset::Attached;
 use anyhow::{Context, Result, anyhow};
 use iceoryx2::node::NodeWaitFailure;
@@ -114,24 +114,11 @@ impl Ctx<'_> {
 }
 
 impl Shell {
-    /// Creates the node `<role>-<snake>` in the prefix of `args` and the heartbeat publisher.
-    pub fn new(role: &str, implementation: &str, args: &CommonArgs) -> Result<Self> {
-        let cfg = iox_config(&args.prefix)?;
+    /// Creates the node `<role>.<implementation>.<snake>` in the prefix of `args` and the heartbeat
+    /// publisher.
+    pub fn new(role: &str, implementation: &str, args: &CommonArgs) -> Result<Self, OpenError> {
         let node_name = format!("{role}.{implementation}.{}", args.snake);
-        let node = NodeBuilder::new()
-            .name(
-                &NodeName::new(&node_name)
-                    .map_err(|e| anyhow!("bad node name {node_name:?}: {e:?}"))?,
-            )
-            .config(&cfg)
-            .create::<ipc::Service>()
-            .map_err(|e| anyhow!("{e:?}"))
-            .with_context(|| {
-                format!(
-                    "creating iceoryx2 node {node_name} in prefix {:?}",
-                    args.prefix
-                )
-            })?;
+        let node = open_node(&args.prefix, &node_name)?;
         let counters = Rc::new(Counters::default());
         let heartbeat = Pub::new(
             &node,
