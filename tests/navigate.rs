@@ -269,3 +269,56 @@ fn a_2_mib_scenario_is_refused_before_anything_starts() {
     assert!(!out.exists(), "the output directory was made");
     std::fs::remove_dir_all(&base).unwrap();
 }
+
+/// `--calibration FILE`: the planner plans with the table's boxes (×1.5, the paper's safety
+/// factor) instead of the scenario's `box_width`, and the summary names the file and the sides.
+#[test]
+fn a_calibration_gives_the_planner_its_boxes_and_the_summary_says_so() {
+    let base = std::env::temp_dir().join(unique_prefix("nav_cal"));
+    std::fs::create_dir_all(&base).unwrap();
+    let cal = base.join("calibration.toml");
+    // As `srs calibrate` writes it: every row 0.08 m either side, so every box 0.12 m.
+    let mut text = String::from("# Steering calibration (hand-made for the test).\n");
+    for (offset, radius) in [(-0.3, "-0.8"), (0.0, "inf"), (0.3, "0.8")] {
+        text.push_str(&format!(
+            "\n[[robot.calibration]]\noffset = {offset:.2}\nspeed = 0.12\nleft = 0.08\nright = 0.08\nradius = {radius}\n"
+        ));
+    }
+    std::fs::write(&cal, text).unwrap();
+    let cal_arg = cal.display().to_string();
+    // The boxes are in the plan: a second of path following is enough to see them.
+    let (r, s) = navigate_fig10a(
+        "nav_cal_run",
+        &["--timeout", "1", "--calibration", &cal_arg],
+    );
+    let stdout = String::from_utf8_lossy(&r.stdout);
+    assert_eq!(
+        r.status.code(),
+        Some(3),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    assert_eq!(s["calibration"], cal_arg.as_str(), "{s}");
+    for side in ["box_left_m", "box_right_m"] {
+        for v in s[side].as_array().expect(side) {
+            assert!((v.as_f64().unwrap() - 0.12).abs() < 1e-9, "{side}: {s}");
+        }
+    }
+    assert!(
+        stdout.contains(&format!(
+            "box sides                          left 0.120–0.120 m, right 0.120–0.120 m \
+             (calibration {cal_arg})"
+        )),
+        "{stdout}"
+    );
+    // Without it, the scenario's linear boxes (0.25 m wide, shifted up to 0.05 m by the turn).
+    let (_, plain) = navigate_fig10a("nav_cal_plain", &["--timeout", "1"]);
+    assert!(plain["calibration"].is_null(), "{plain}");
+    let left = plain["box_left_m"].as_array().unwrap();
+    assert!(
+        left[0].as_f64().unwrap() >= 0.075 - 1e-9 && left[1].as_f64().unwrap() <= 0.175 + 1e-9,
+        "{plain}"
+    );
+    assert_ne!(plain["box_left_m"], s["box_left_m"], "{plain}\n{s}");
+    std::fs::remove_dir_all(&base).unwrap();
+}

@@ -3,3 +3,5 @@
 //! parsing arguments or printing. The CLI parses, calls, prints and plots.
 
 pub mod loadtest;
+pub mod chaos;
+pub mod navigate;
