@@ -37,16 +37,6 @@ pub struct SimArgs {
     pub ideal: bool,
 }
 
-/// What one open-loop run did.
-#[derive(Debug, Clone, Copy)]
-pub struct RunSummary {
-    pub duration: f64,
-    pub path_length: f64,
-    pub displacement: f64,
-    pub mean_speed: f64,
-    pub heading_change: f64,
-}
-
 pub fn sim_params(path: &Option<PathBuf>) -> Result<SimParams> {
     match path {
         Some(p) => {
@@ -106,7 +96,8 @@ pub fn run(a: &SimArgs) -> Result<()> {
     crate::outfile::create_dir(&a.out)?;
     let dt: f64 = 0.001;
     let record_every = (1.0 / 60.0 / dt).round() as u64;
-    let mut rows: Vec<(f64, Pose, [f64; srs_sim::MAX_MODULES])> = Vec::new();
+    let mut rows: Vec<(f64, Pose, [f64; srs_sim::MAX_MODULES])> =
+        vec![(sim.time(), sim.pose(), sim.bend_angles())];
     let steps = (duration / dt).round() as u64;
     let bar = indicatif::ProgressBar::new(steps);
     bar.set_style(
@@ -114,23 +105,19 @@ pub fn run(a: &SimArgs) -> Result<()> {
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     bar.set_message(format!("simulating {duration} s"));
-    for k in 0..=steps {
-        // The robot receives a command at the base station's rate; the dead man needs one.
-        if k % 33 == 0 {
-            sim.set_command(gait, sim.time())?;
+    // The trials' loop: the robot receives the command every 50 ms; the dead man needs one.
+    srs_sim::trial::run_open_loop(&mut sim, gait, duration, dt, &mut |k, s| {
+        let done = k + 1;
+        if done % record_every == 0 {
+            rows.push((s.time(), s.pose(), s.bend_angles()));
         }
-        if k % record_every == 0 {
-            rows.push((sim.time(), sim.pose(), sim.bend_angles()));
+        if done % 1000 == 0 {
+            bar.set_position(done);
         }
-        if k < steps {
-            sim.step(dt)?;
-        }
-        if k % 1000 == 0 {
-            bar.set_position(k);
-        }
-    }
+    })?;
     bar.finish_and_clear();
-    let summary = summarize(&rows.iter().map(|r| (r.0, r.1)).collect::<Vec<_>>());
+    let summary =
+        srs_studies::open_loop::summarize(&rows.iter().map(|r| (r.0, r.1)).collect::<Vec<_>>());
     // The summary before the files: a full disk must not hide what the run did.
     println!(
         "srs sim: scenario {} seed {seed}, {:.2} Hz, phi {:+.2}, {duration} s",
@@ -218,33 +205,4 @@ pub fn run(a: &SimArgs) -> Result<()> {
         svg.display()
     );
     Ok(())
-}
-
-/// Path length, displacement, speed and heading change of a sampled centroid trajectory.
-pub fn summarize(samples: &[(f64, Pose)]) -> RunSummary {
-    let mut s = RunSummary {
-        duration: 0.0,
-        path_length: 0.0,
-        displacement: 0.0,
-        mean_speed: 0.0,
-        heading_change: 0.0,
-    };
-    let (Some(first), Some(last)) = (samples.first(), samples.last()) else {
-        return s;
-    };
-    s.duration = last.0 - first.0;
-    let mut turn = 0.0;
-    for w in samples.windows(2) {
-        let (a, b) = (w[0].1, w[1].1);
-        s.path_length += ((b.x - a.x).powi(2) + (b.y - a.y).powi(2)).sqrt();
-        turn += srs_msgs::wrap_angle(b.theta - a.theta);
-    }
-    s.displacement = ((last.1.x - first.1.x).powi(2) + (last.1.y - first.1.y).powi(2)).sqrt();
-    s.mean_speed = if s.duration > 0.0 {
-        s.path_length / s.duration
-    } else {
-        0.0
-    };
-    s.heading_change = turn;
-    s
 }

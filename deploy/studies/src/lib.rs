@@ -6,4 +6,5 @@
 pub mod calibration;
 pub mod harness;
 pub mod ilc_study;
+pub mod open_loop;
 pub mod sweep;

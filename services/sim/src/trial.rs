@@ -25,6 +25,10 @@ pub struct TrialResult {
     pub measured_s: f64,
 }
 
+/// How often a trial sends the command again when it has not changed, s (the dead man's
+/// timeout is 250 ms).
+pub const COMMAND_REFRESH_S: f64 = 0.05;
+
 /// Runs `gait` open loop from rest for `settle_s`, then measures over about
 /// `measure_s` (rounded down to whole periods, at least one) with step `dt`.
 /// The command is refreshed every 50 ms so the dead man stays armed.
@@ -73,7 +77,7 @@ pub fn run_trial_with(
         });
     }
     let periods = (measure_s / period).floor().max(1.0) as usize;
-    let refresh = 0.05;
+    let refresh = COMMAND_REFRESH_S;
     let mut next_cmd = 0.0;
     sim.set_command(gait, 0.0)?;
     // Settle to a period boundary so samples are taken at one gait phase.
@@ -86,7 +90,7 @@ pub fn run_trial_with(
         &mut next_cmd,
         refresh,
         control,
-        &mut |_| {},
+        &mut |_, _| {},
     )?;
     let start = sim.pose();
     let (mut left, mut right) = (0.0f64, 0.0f64);
@@ -94,7 +98,11 @@ pub fn run_trial_with(
     let mut heading = 0.0;
     let mut prev = start;
     for _ in 0..periods {
-        let mut probe = |s: &Sim| {
+        let mut probe = |k: u64, s: &Sim| {
+            // Probing every step would dominate the cost; 10 ms resolves the body sweep.
+            if !k.is_multiple_of(10) {
+                return;
+            }
             let p = s.pose();
             let (sn, cs) = p.theta.sin_cos();
             for q in s.body_points() {
@@ -137,6 +145,29 @@ pub fn run_trial_with(
     })
 }
 
+/// Drives `sim` open loop with `gait` for `duration` in steps of `dt`, the command refreshed
+/// every 50 ms as in a trial (so the dead man stays armed); `probe(k, sim)` runs after step `k`
+/// (0-based). `srs sim` records its path and angles with it.
+pub fn run_open_loop(
+    sim: &mut Sim,
+    mut gait: GaitParams,
+    duration: f64,
+    dt: f64,
+    probe: &mut dyn FnMut(u64, &Sim),
+) -> Result<(), SimError> {
+    let mut next_cmd = sim.time();
+    run(
+        sim,
+        &mut gait,
+        duration,
+        dt,
+        &mut next_cmd,
+        COMMAND_REFRESH_S,
+        &mut |_, _| {},
+        probe,
+    )
+}
+
 #[allow(clippy::too_many_arguments)]
 fn run(
     sim: &mut Sim,
@@ -146,7 +177,7 @@ fn run(
     next_cmd: &mut f64,
     refresh: f64,
     control: &mut dyn FnMut(&Sim, &mut GaitParams),
-    probe: &mut dyn FnMut(&Sim),
+    probe: &mut dyn FnMut(u64, &Sim),
 ) -> Result<(), SimError> {
     let steps = (duration / dt).round().max(0.0) as u64;
     for k in 0..steps {
@@ -160,10 +191,7 @@ fn run(
         if *gait != before {
             sim.set_command(*gait, sim.time())?;
         }
-        // Probing every step would dominate the cost; 10 ms resolves the body sweep.
-        if k % 10 == 0 {
-            probe(sim);
-        }
+        probe(k, sim);
     }
     Ok(())
 }
