@@ -1,7 +1,7 @@
 //! `srs ps|restart|stop|start|swap`: one request to the supervisor of a prefix over iceoryx2
 //! request-response (`srs/control`), one answer back.
 
-use crate::live::{LiveArgs, cli_node};
+use crate::live::{LiveArgs, PrefixArgs, cli_node};
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 use iceoryx2::prelude::*;
@@ -15,23 +15,23 @@ pub struct PsArgs {
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
-    pub live: LiveArgs,
+    pub live: PrefixArgs,
 }
 
 /// Sends `op` and waits for the answer (a swap answers once the new implementation is ready).
 pub fn call(live: &LiveArgs, op: ControlOp, role: &str, implementation: &str) -> Result<String> {
-    call_service(live, CONTROL_SERVICE, op, role, implementation)
+    call_service(&live.prefix, CONTROL_SERVICE, op, role, implementation)
 }
 
 /// [`call`] to another server of the control contract (a bridge's `srs/bridge/<station>`).
 fn call_service(
-    live: &LiveArgs,
+    prefix: &str,
     service: &str,
     op: ControlOp,
     role: &str,
     implementation: &str,
 ) -> Result<String> {
-    let (_cfg, node) = cli_node(live)?;
+    let (_cfg, node) = cli_node(prefix)?;
     let name = ServiceName::new(service).map_err(|e| anyhow!("{e:?}"))?;
     let service = node
         .service_builder(&name)
@@ -41,7 +41,7 @@ fn call_service(
         .with_context(|| {
             format!(
                 "no supervisor in prefix {:?} (start the pipeline with `srs up`, or pass the --prefix it runs under)",
-                live.prefix
+                prefix
             )
         })?;
     let client = service
@@ -80,8 +80,8 @@ fn call_service(
 }
 
 /// What every srs-bridge of the prefix answers to `ps` (its routes and remote stations).
-fn bridges(live: &LiveArgs) -> Vec<Value> {
-    let Ok(cfg) = srs_runtime::iox_config(&live.prefix) else {
+fn bridges(prefix: &str) -> Vec<Value> {
+    let Ok(cfg) = srs_runtime::iox_config(prefix) else {
         return Vec::new();
     };
     let mut names = Vec::new();
@@ -95,7 +95,7 @@ fn bridges(live: &LiveArgs) -> Vec<Value> {
     names.sort();
     names
         .iter()
-        .filter_map(|n| call_service(live, n, ControlOp::Ps, "", "").ok())
+        .filter_map(|n| call_service(prefix, n, ControlOp::Ps, "", "").ok())
         .filter_map(|t| serde_json::from_str(&t).ok())
         .collect()
 }
@@ -154,8 +154,8 @@ fn print_bridge(b: &Value) {
 }
 
 pub fn ps(a: &PsArgs) -> Result<()> {
-    let text = call(&a.live, ControlOp::Ps, "", "")?;
-    let bridges = bridges(&a.live);
+    let text = call_service(&a.live.prefix, CONTROL_SERVICE, ControlOp::Ps, "", "")?;
+    let bridges = bridges(&a.live.prefix);
     if a.json {
         if bridges.is_empty() {
             println!("{text}");
@@ -209,7 +209,10 @@ pub fn ps(a: &PsArgs) -> Result<()> {
 }
 
 /// `srs restart|stop|start ROLE` and `srs swap ROLE IMPL`: prints the supervisor's answer.
-pub fn act(live: &LiveArgs, op: ControlOp, role: &str, implementation: &str) -> Result<()> {
-    println!("{}", call(live, op, role, implementation)?);
+pub fn act(live: &PrefixArgs, op: ControlOp, role: &str, implementation: &str) -> Result<()> {
+    println!(
+        "{}",
+        call_service(&live.prefix, CONTROL_SERVICE, op, role, implementation)?
+    );
     Ok(())
 }

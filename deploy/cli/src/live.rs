@@ -21,6 +21,15 @@ pub struct LiveArgs {
     pub snake: u16,
 }
 
+/// The prefix of a running pipeline, for the commands that look at or act on all of it (no
+/// snake: they are not per snake).
+#[derive(Debug, Clone, Args)]
+pub struct PrefixArgs {
+    /// iceoryx2 prefix of the pipeline.
+    #[arg(long, default_value = "srs_", env = "SRS_PREFIX", value_parser = srs_runtime::parse_prefix)]
+    pub prefix: String,
+}
+
 /// Calls `$body` with `M` bound to the payload type of `$topic`.
 macro_rules! with_type {
     ($topic:expr, $m:ident => $body:expr) => {
@@ -85,12 +94,12 @@ fn count_nodes(cfg: &Config) -> Result<NodeCount> {
 }
 
 /// A node for the CLI, after checking that something runs in the prefix at all.
-pub fn cli_node(live: &LiveArgs) -> Result<(Config, Node<ipc::Service>)> {
-    let cfg = iox_config(&live.prefix)?;
+pub fn cli_node(prefix: &str) -> Result<(Config, Node<ipc::Service>)> {
+    let cfg = iox_config(prefix)?;
     if count_nodes(&cfg)?.alive == 0 {
         bail!(
             "nothing is running in prefix {:?}: no live iceoryx2 node there (start a pipeline with `srs up`, or pass the --prefix it runs under)",
-            live.prefix
+            prefix
         );
     }
     let node = NodeBuilder::new()
@@ -101,8 +110,8 @@ pub fn cli_node(live: &LiveArgs) -> Result<(Config, Node<ipc::Service>)> {
     Ok((cfg, node))
 }
 
-pub fn topics(live: &LiveArgs) -> Result<()> {
-    let (cfg, node) = cli_node(live)?;
+pub fn topics(live: &PrefixArgs) -> Result<()> {
+    let (cfg, node) = cli_node(&live.prefix)?;
     let mut rows = Vec::new();
     ipc::Service::list(&cfg, |d| {
         let name = d.static_details.name().as_str().to_owned();
@@ -176,7 +185,7 @@ fn port_counts<M: Message>(
     ))
 }
 
-pub fn nodes(live: &LiveArgs) -> Result<()> {
+pub fn nodes(live: &PrefixArgs) -> Result<()> {
     let cfg = iox_config(&live.prefix)?;
     let mut rows = Vec::new();
     Node::<ipc::Service>::list(&cfg, |s| {
@@ -309,7 +318,7 @@ pub fn echo(
     timeout: Option<f64>,
 ) -> Result<()> {
     let t = TopicName::parse(topic, live.snake)?;
-    let (_cfg, node) = cli_node(live)?;
+    let (_cfg, node) = cli_node(&live.prefix)?;
     with_type!(t.topic, M => echo_typed::<M>(&node, t, json, count, timeout))
 }
 
@@ -361,7 +370,7 @@ fn echo_typed<M: Message>(
 
 pub fn hz(live: &LiveArgs, topic: &str, duration: Option<f64>, json: bool) -> Result<()> {
     let t = TopicName::parse(topic, live.snake)?;
-    let (_cfg, node) = cli_node(live)?;
+    let (_cfg, node) = cli_node(&live.prefix)?;
     with_type!(t.topic, M => hz_typed::<M>(&node, t, duration, json))
 }
 

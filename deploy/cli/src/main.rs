@@ -55,7 +55,7 @@ enum Cmd {
     /// List the services of a prefix with their types, publishers and subscribers.
     Topics {
         #[command(flatten)]
-        live: live::LiveArgs,
+        live: live::PrefixArgs,
     },
     /// Print the messages of a topic, decoded.
     Echo {
@@ -106,7 +106,7 @@ enum Cmd {
     /// List the iceoryx2 nodes of a prefix, alive or dead.
     Nodes {
         #[command(flatten)]
-        live: live::LiveArgs,
+        live: live::PrefixArgs,
     },
     /// The roles of a running pipeline: implementation, pid, state, uptime, restarts, rates.
     Ps(control_cmd::PsArgs),
@@ -114,19 +114,19 @@ enum Cmd {
     Restart {
         role: String,
         #[command(flatten)]
-        live: live::LiveArgs,
+        live: live::PrefixArgs,
     },
     /// Stop a role and keep it stopped (until `srs start`).
     Stop {
         role: String,
         #[command(flatten)]
-        live: live::LiveArgs,
+        live: live::PrefixArgs,
     },
     /// Start a stopped (or given-up) role.
     Start {
         role: String,
         #[command(flatten)]
-        live: live::LiveArgs,
+        live: live::PrefixArgs,
     },
     /// Replace a role's implementation live (e.g. `srs swap controller pid`): the new one starts,
     /// and once it is ready the old one stops.
@@ -134,7 +134,7 @@ enum Cmd {
         role: String,
         implementation: String,
         #[command(flatten)]
-        live: live::LiveArgs,
+        live: live::PrefixArgs,
     },
     /// Faults on the firmware-in-the-loop robot's serial line (pipeline radio-fil.toml).
     Fil {
@@ -176,6 +176,15 @@ fn run(cli: Cli) -> Result<()> {
             common,
             stop_timeout,
         } => {
+            // Flattened with the roles' common flags, but a pipeline gives each role its own.
+            if let Some(c) = &common.config {
+                return Err(outcome::Outcome::usage(format!(
+                    "srs up: --config {} is a role's flag, not the pipeline's: each role's \
+                     config is set in the pipeline file",
+                    c.display()
+                ))
+                .into());
+            }
             init_tracing(common.log_format);
             let path = pipeline.unwrap_or_else(|| repo_file("deploy/pipelines/sim.toml"));
             let pipeline = Pipeline::load(&path)?;
@@ -286,6 +295,40 @@ mod tests {
         // A list refuses any bad element.
         assert!(Cli::try_parse_from(["srs", "loadtest", "--rate", "60,-1"]).is_err());
         assert!(Cli::try_parse_from(["srs", "hz", "state", "--duration", "0.5"]).is_ok());
+    }
+
+    /// Flags that no command read are refused: `--snake` where nothing is per snake, and
+    /// `srs up --config` (the roles' configs come from the pipeline).
+    #[test]
+    fn flags_that_nothing_reads_are_refused() {
+        for cmd in [
+            &["topics"][..],
+            &["nodes"],
+            &["ps"],
+            &["restart", "planner"],
+            &["stop", "planner"],
+            &["start", "planner"],
+            &["swap", "controller", "pid"],
+        ] {
+            let argv = std::iter::once("srs")
+                .chain(cmd.iter().copied())
+                .chain(["--snake", "1"]);
+            let e = Cli::try_parse_from(argv).err().expect("--snake refused");
+            assert_eq!(e.kind(), clap::error::ErrorKind::UnknownArgument, "{cmd:?}");
+        }
+        for cmd in [&["echo", "state"][..], &["hz", "state"], &["fil", "cut"]] {
+            let argv = std::iter::once("srs")
+                .chain(cmd.iter().copied())
+                .chain(["--snake", "1"]);
+            assert!(Cli::try_parse_from(argv).is_ok(), "{cmd:?}");
+        }
+        let cli = Cli::try_parse_from(["srs", "up", "--config", "x.toml"]).unwrap();
+        let e = run(cli).unwrap_err();
+        let o = e
+            .downcast_ref::<outcome::Outcome>()
+            .expect("a usage outcome");
+        assert_eq!(o.code, outcome::Code::Usage);
+        assert!(o.reason.contains("--config x.toml is a role's flag"), "{o}");
     }
 
     #[test]
