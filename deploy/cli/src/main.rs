@@ -9,6 +9,7 @@ mod graph_cmd;
 mod live;
 mod loadtest;
 mod navigate_cmd;
+mod navigate_plot;
 mod outcome;
 mod outfile;
 mod pid_study_cmd;

@@ -1,0 +1,128 @@
+//! The pictures of `srs navigate`: the plan with its boxes and the snake over time, and the
+//! bending angles.
+
+use crate::plot::{Panel, Series, write_svg};
+use anyhow::{Result, bail};
+use srs_harness::navigate::{Scored, secs};
+use srs_msgs::{MocapFrame, Path, SnakeState};
+use srs_scenario::Scenario;
+use std::path::Path as FsPath;
+
+/// `navigate.svg` (arena, obstacles, boxes, plan, body outlines every 2 s, centroid track) and
+/// `angles.svg`; the files that could not be written, said.
+pub fn write_pictures(
+    out: &FsPath,
+    sc: &Scenario,
+    path: &Path,
+    scored: &Scored,
+    states: &[SnakeState],
+    mocap: &[&MocapFrame],
+) -> Result<Vec<String>> {
+    let mut failed = Vec::new();
+    // The picture: arena, obstacles, boxes, plan, body outlines every 2 s, centroid track.
+    let Some(arena) = sc.arena.as_ref() else {
+        bail!("scenario without an arena");
+    };
+    let mut series = vec![
+        Series::line(
+            "",
+            vec![
+                (arena.min[0], arena.min[1]),
+                (arena.max[0], arena.min[1]),
+                (arena.max[0], arena.max[1]),
+                (arena.min[0], arena.max[1]),
+                (arena.min[0], arena.min[1]),
+            ],
+        )
+        .with_color((0, 0, 0)),
+    ];
+    for (k, b) in scored.boxes.iter().enumerate() {
+        let mut o: Vec<(f64, f64)> = b.outline(12).iter().map(|p| (p[0], p[1])).collect();
+        if let Some(f) = o.first().copied() {
+            o.push(f);
+        }
+        series.push(
+            Series::dashed(if k == 0 { "bounding boxes" } else { "" }, o)
+                .with_color((255, 150, 40)),
+        );
+    }
+    series.push(
+        Series::line(
+            "planned path",
+            path.nodes().iter().map(|n| (n.pose.x, n.pose.y)).collect(),
+        )
+        .with_color((214, 39, 40)),
+    );
+    let mut next_outline = f64::NEG_INFINITY;
+    let mut first = true;
+    for m in mocap {
+        let t = secs(m.header.stamp_ns);
+        if t >= next_outline {
+            next_outline = t + 2.0;
+            series.push(
+                Series::line(
+                    if first { "body every 2 s" } else { "" },
+                    m.markers().iter().map(|p| (p[0], p[1])).collect(),
+                )
+                .with_color((31, 119, 180)),
+            );
+            first = false;
+        }
+    }
+    let track: Vec<(f64, f64)> = mocap
+        .iter()
+        .map(|m| {
+            let mk = m.markers();
+            let n = mk.len().max(1) as f64;
+            (
+                mk.iter().map(|p| p[0]).sum::<f64>() / n,
+                mk.iter().map(|p| p[1]).sum::<f64>() / n,
+            )
+        })
+        .collect();
+    series.push(Series::line("centroid", track).with_color((44, 160, 44)));
+    let circles = sc
+        .obstacle_list()
+        .iter()
+        .map(|o| (o.center[0], o.center[1], o.radius()))
+        .collect();
+    let plan_panel = Panel {
+        title: format!(
+            "{}: plan, boxes and the snake (reached: {})",
+            sc.name,
+            if scored.summary.reached { "yes" } else { "no" }
+        ),
+        x_label: "x (m)".into(),
+        y_label: "y (m)".into(),
+        series,
+        circles,
+        equal_aspect: true,
+        ..Default::default()
+    };
+    let angle_panel = Panel {
+        title: "bending angles".into(),
+        x_label: "t (s)".into(),
+        y_label: "angle (rad)".into(),
+        series: (0..4)
+            .map(|i| {
+                Series::line(
+                    format!("module {}", i + 1),
+                    states
+                        .iter()
+                        .map(|s| (secs(s.header.stamp_ns), s.angle[i]))
+                        .collect(),
+                )
+            })
+            .collect(),
+        ..Default::default()
+    };
+    for (name, size, panel) in [
+        ("navigate.svg", (1000, 800), plan_panel),
+        ("angles.svg", (1200, 400), angle_panel),
+    ] {
+        if let Err(e) = write_svg(&out.join(name), size, 1, 1, &[panel]) {
+            failed.push(format!("{e:#}"));
+        }
+    }
+    Ok(failed)
+}
