@@ -31,36 +31,6 @@ pub struct ChaosArgs {
     pub stop_role: String,
 }
 
-fn print_faults(monkey: &Monkey) {
-    println!();
-    println!(
-        "{:<11} {:<8} {:>8} {:>8} {:>10} {:>12}",
-        "ROLE", "SIGNAL", "OLD PID", "NEW PID", "READY MS", "BACK MS"
-    );
-    let opt = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.0}"));
-    for f in &monkey.faults {
-        println!(
-            "{:<11} {:<8} {:>8} {:>8} {:>10} {:>12}",
-            f.role,
-            f.signal,
-            f.old_pid,
-            f.new_pid.map_or("-".into(), |p| p.to_string()),
-            opt(f.ready_ms),
-            opt(f.back_ms)
-        );
-    }
-    if let Some(r) = monkey.restart_times() {
-        println!(
-            "SIGKILL → first message again: p50 {:.0} ms, p99 {:.0} ms, max {:.0} ms over {} kills (goal p99 ≤ 200 ms)",
-            r.p50_ms, r.p99_ms, r.max_ms, r.kills
-        );
-    }
-    println!(
-        "longest gap between gait commands: {:.0} ms",
-        monkey.longest_command_gap_ms
-    );
-}
-
 pub fn run(a: &ChaosArgs) -> Result<()> {
     // The supervisor's errors (a role given up, a start that failed, a silent role killed) say
     // why a run went wrong; its per-restart notes are left to RUST_LOG. Roles inherit this.
@@ -95,27 +65,12 @@ pub fn run(a: &ChaosArgs) -> Result<()> {
         ..a.nav.clone()
     };
     let result = navigate_cmd::run_with(&nav, &mut monkey);
-    print_faults(&monkey);
+    print!("{}", chaos::report::faults_table(&monkey));
     let summary = result?;
     let out = navigate_cmd::out_dir(&a.nav)?;
     println!();
-    println!(
-        "{:<9} {:>9} {:>6} {:>10} {:>11} {:>16}",
-        "TOPIC", "RECEIVED", "LOST", "PUBLISHERS", "PRODUCER", "FAULTS OF IT"
-    );
     let topics = chaos::account(&summary, &producers, &monkey);
-    for t in &topics {
-        println!(
-            "{:<9} {:>9} {:>6} {:>10} {:>11} {:>16}{}",
-            t.topic,
-            t.received,
-            t.lost,
-            t.publishers,
-            t.producer,
-            t.faults,
-            if t.explained { "" } else { "  ← unexplained" }
-        );
-    }
+    print!("{}", chaos::report::accounts_table(&topics));
     let accounted = topics.iter().all(|t| t.explained);
     let failed = chaos::verdict(&summary, &monkey, accounted);
     let outcome = chaos_outcome(summary.outcome, &failed);
@@ -129,27 +84,7 @@ pub fn run(a: &ChaosArgs) -> Result<()> {
     for why in &failed {
         println!("chaos: FAILED (exit {code}): {why}");
     }
-    let json = serde_json::json!({
-        "exit_code": code,
-        "failed": failed,
-        "safe_state": summary.safe_state,
-        "safe_state_at_s": summary.safe_state_at_s,
-        "supervision": {
-            "max_restarts": supervision.max_restarts,
-            "within_s": supervision.within_s,
-            "heartbeat_timeout_s": supervision.heartbeat_timeout_s,
-            "healthy_after_s": supervision.healthy_after_s,
-        },
-        "planned_faults": monkey.plan.len(),
-        "restart_ms": monkey.restart_times(),
-        "seq_gaps_accounted": accounted,
-        "topics": summary.topics,
-        "reached": summary.reached,
-        "collision_samples": summary.collision_samples,
-        "faults": monkey.faults,
-        "all_faults_healed": monkey.done(),
-        "longest_command_gap_ms": monkey.longest_command_gap_ms,
-    });
+    let json = chaos::report::json(&summary, &monkey, &supervision, accounted, &failed, code);
     let file = out.join("chaos.json");
     crate::outfile::write(&file, serde_json::to_string_pretty(&json)?)?;
     println!("chaos report: {}", file.display());

@@ -1,6 +1,5 @@
 //! `srs`: the base-station command line.
 
-mod calib_use;
 mod calibrate_cmd;
 mod chaos_cmd;
 mod control_cmd;

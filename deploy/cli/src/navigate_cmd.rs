@@ -7,7 +7,9 @@
 use crate::outcome::{Outcome, positive};
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use srs_harness::navigate::{self, Asked, Ending, Observer, Producers, RunSpec, Summary, files};
+use srs_harness::navigate::{
+    self, Asked, Ending, Observer, Producers, RunSpec, Summary, files, report,
+};
 use srs_msgs::{MocapFrame, Path, Steering};
 use srs_scenario::Scenario;
 use srs_supervisor::{Pipeline, Supervision};
@@ -61,7 +63,7 @@ pub fn run(a: &NavArgs) -> Result<()> {
 
 /// The scenario of a run, with its box sides from `--calibration` when given.
 pub fn scenario(a: &NavArgs) -> Result<Scenario> {
-    crate::calib_use::load_scenario(&a.scenario, a.calibration.as_deref())
+    srs_harness::navigate::calibration::load_scenario(&a.scenario, a.calibration.as_deref())
 }
 
 /// The output directory of a run.
@@ -205,7 +207,7 @@ pub fn run_with(a: &NavArgs, extra: &mut dyn Observer) -> Result<Summary> {
         Ending::Error(r) => anyhow::anyhow!(r),
     })?;
     // The summary first: a full disk below must not hide what the run did.
-    print_summary(&scored.summary, &goal);
+    print!("{}", report::summary_table(&scored.summary, &goal));
     let tracked: Vec<&MocapFrame> = scored.tracked.iter().map(|&i| &rec.mocap[i]).collect();
     // Every file is tried: one that does not fit (a quota, a full disk) does not cost the others.
     let mut failed: Vec<String> = Vec::new();
@@ -245,53 +247,4 @@ pub fn run_with(a: &NavArgs, extra: &mut dyn Observer) -> Result<Summary> {
     }
     println!("picture: {}", out.join("navigate.svg").display());
     Ok(scored.summary)
-}
-
-fn print_summary(s: &Summary, goal: &srs_scenario::Goal) {
-    let yes = |b| if b { "yes" } else { "NO" };
-    println!();
-    println!("{:<34} {}", "reached the goal", yes(s.reached));
-    println!("{:<34} {}", "tracker", s.tracker_status);
-    println!(
-        "{:<34} {:.3} m (tolerance {:.3})",
-        "final position error", s.final_position_error_m, goal.position_tolerance
-    );
-    println!(
-        "{:<34} {:+.3} rad (tolerance {:.3})",
-        "final heading error", s.final_heading_error_rad, goal.heading_tolerance
-    );
-    println!(
-        "{:<34} {:.1} s (planned {:.1} s)",
-        "time to goal", s.time_to_goal_s, s.planned_time_s
-    );
-    println!("{:<34} {:.2} m", "planned path length", s.path_length_m);
-    println!(
-        "{:<34} left {:.3}–{:.3} m, right {:.3}–{:.3} m ({})",
-        "box sides",
-        s.box_left_m[0],
-        s.box_left_m[1],
-        s.box_right_m[0],
-        s.box_right_m[1],
-        s.calibration
-            .as_ref()
-            .map_or("the scenario's".to_owned(), |c| format!("calibration {c}"))
-    );
-    println!(
-        "{:<34} {:.3} m",
-        "max cross-track error", s.max_cross_track_m
-    );
-    println!(
-        "{:<34} {:.1} % of {} mocap samples",
-        "whole body inside the boxes",
-        s.body_inside_boxes * 100.0,
-        s.mocap_samples
-    );
-    println!(
-        "{:<34} {:.3} m",
-        "farthest outside the boxes", s.max_excursion_m
-    );
-    println!("{:<34} {}", "samples with a collision", s.collision_samples);
-    if let Some(f) = &s.failure {
-        println!("{:<34} {f}", "why not");
-    }
 }

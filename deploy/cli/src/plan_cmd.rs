@@ -52,7 +52,8 @@ struct Summary {
 }
 
 pub fn run(a: &CmdArgs) -> Result<()> {
-    let scenario = crate::calib_use::load_scenario(&a.scenario, a.calibration.as_deref())?;
+    let scenario =
+        srs_harness::navigate::calibration::load_scenario(&a.scenario, a.calibration.as_deref())?;
     let problem = Problem::from_scenario(&scenario)
         .with_context(|| format!("scenario {} cannot be planned", a.scenario.display()))?;
     if matches!(scenario.obstacles, Some(Obstacles::Grid(_))) {

@@ -5,6 +5,7 @@
 //! again. The plan, its up-front checks and the verdict are in [`plan`].
 
 pub mod plan;
+pub mod report;
 
 pub use plan::{
     ChaosConfig, KILL_HEAL_S, MIN_INTERVAL_S, RestartTimes, TopicAccount, account, check_fits,

@@ -164,3 +164,32 @@ fn restart_times_by_nearest_rank() {
     assert_eq!((r.p50_ms, r.p99_ms), (7.0, 7.0));
     assert!(RestartTimes::of(&[]).is_none());
 }
+
+#[test]
+fn the_tables_show_every_fault_and_mark_an_unexplained_gap() {
+    let monkey = Monkey::new(&cfg(1, 0.5), producers());
+    let text = report::faults_table(&monkey);
+    assert!(text.contains("ROLE        SIGNAL    OLD PID"), "{text}");
+    assert!(
+        text.ends_with("longest gap between gait commands: 0 ms\n"),
+        "{text}"
+    );
+    let mut summary = summary();
+    let stats = |topic, publishers| crate::navigate::TopicStats {
+        topic,
+        received: 10,
+        lost: 1,
+        duplicated: 0,
+        out_of_order: 0,
+        publishers,
+    };
+    summary.topics = vec![stats("mocap", 1), stats("state", 2)];
+    let text = report::accounts_table(&account(&summary, &producers(), &monkey));
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 3, "{text}");
+    assert!(!lines[1].contains("unexplained") && lines[2].ends_with("  ← unexplained"));
+    let json = report::json(&summary, &monkey, &Supervision::default(), false, &[], 1);
+    assert_eq!(json["exit_code"], 1);
+    assert_eq!(json["planned_faults"], 6);
+    assert_eq!(json["seq_gaps_accounted"], false);
+}

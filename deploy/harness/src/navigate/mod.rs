@@ -6,8 +6,10 @@
 //! What watches the run from outside (a progress bar, the fault injector of [`crate::chaos`])
 //! is an [`Observer`]: the run calls it and knows nothing else about it.
 
+pub mod calibration;
 pub mod files;
 pub mod graph;
+pub mod report;
 pub mod score;
 
 pub use graph::{Producer, Producers};

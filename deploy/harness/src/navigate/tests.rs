@@ -227,3 +227,33 @@ fn the_goal_judgement_names_what_was_missed() {
     );
     assert!(j.position_error_m.is_nan());
 }
+
+#[test]
+fn the_summary_table_names_the_calibration_and_the_reason() {
+    let sc = fig10a();
+    let mut rec = record(TrackStatus::Done, (3.0, 2.3, 1.0471975511965976));
+    rec.mocap.truncate(2);
+    let asked = Asked {
+        phi_rate_limit: None,
+        calibration: Some("cal.toml".into()),
+    };
+    let s = score(&sc, &rec, &quiet(), &asked).unwrap();
+    let text = super::report::summary_table(&s.summary, &sc.goal.unwrap());
+    assert!(
+        text.starts_with("\nreached the goal                   NO\n"),
+        "{text}"
+    );
+    assert!(
+        text.contains(
+            "box sides                          left 0.100–0.100 m, right 0.150–0.150 m \
+             (calibration cal.toml)\n"
+        ),
+        "{text}"
+    );
+    assert!(
+        text.ends_with(
+            "why not                            goal missed by 0.300 m (tolerance 0.100 m)\n"
+        ),
+        "{text}"
+    );
+}
