@@ -5,9 +5,9 @@ use crate::plot::{Panel, Series, write_svg};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use srs_scenario::Scenario;
-use srs_sim::{GaitParams, Pose, Sim, SimParams};
-use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use srs_sim::SimParams;
+use srs_studies::open_loop::{self, OpenLoop, Overrides};
+use std::path::PathBuf;
 
 #[derive(Debug, Clone, Args)]
 pub struct SimArgs {
@@ -46,16 +46,6 @@ pub fn sim_params(path: &Option<PathBuf>) -> Result<SimParams> {
     }
 }
 
-fn write_csv(path: &Path, header: &str, rows: impl Iterator<Item = Vec<f64>>) -> Result<()> {
-    let mut s = String::from(header);
-    s.push('\n');
-    for r in rows {
-        let cells: Vec<String> = r.iter().map(|v| format!("{v:.6}")).collect();
-        let _ = writeln!(s, "{}", cells.join(","));
-    }
-    crate::outfile::write(path, s)
-}
-
 pub fn run(a: &SimArgs) -> Result<()> {
     let sc = Scenario::load(&a.scenario)
         .with_context(|| format!("loading scenario {}", a.scenario.display()))?;
@@ -65,111 +55,36 @@ pub fn run(a: &SimArgs) -> Result<()> {
             a.scenario.display()
         );
     };
-    let mut params = sim_params(&a.params)?;
-    if a.ideal {
-        params = params.with_variation(0.0, 0.0);
-    } else if let Some(v) = &sc.variation {
-        params = params.with_variation(v.chamber_gain, v.flow_rate);
-    }
-    let seed = a.seed.or(sc.seed).unwrap_or(1);
-    let duration = a.duration.or(sc.duration).unwrap_or(20.0);
-    if !(duration.is_finite() && duration > 0.0 && duration <= 3600.0) {
-        bail!("--duration {duration}: must be in (0, 3600] s");
-    }
-    let modules = params.body.modules;
-    let mut gait = GaitParams::bang_bang(
-        modules,
-        a.frequency.unwrap_or(g.frequency) as f32,
-        g.phase_delay as f32,
-    );
-    gait.steering_offset = a.phi.unwrap_or(g.steering_offset) as f32;
-    gait.duty_pos[..modules].fill(g.duty as f32);
-    gait.duty_neg[..modules].fill(g.duty as f32);
-    let mut sim = Sim::new(params, seed)?;
-    if let Some(p) = &sc.start {
-        sim.set_pose(Pose {
-            x: p.x,
-            y: p.y,
-            theta: p.theta,
-        })?;
-    }
+    let overrides = Overrides {
+        seed: a.seed,
+        duration: a.duration,
+        frequency: a.frequency,
+        phi: a.phi,
+        ideal: a.ideal,
+    };
+    let run = OpenLoop::new(&sc, g, sim_params(&a.params)?, &overrides)?;
+    let (seed, duration, gait) = (run.seed, run.duration, run.gait);
+    let modules = run.params.body.modules;
     crate::outfile::create_dir(&a.out)?;
-    let dt: f64 = 0.001;
-    let record_every = (1.0 / 60.0 / dt).round() as u64;
-    let mut rows: Vec<(f64, Pose, [f64; srs_sim::MAX_MODULES])> =
-        vec![(sim.time(), sim.pose(), sim.bend_angles())];
-    let steps = (duration / dt).round() as u64;
-    let bar = indicatif::ProgressBar::new(steps);
+    let bar = indicatif::ProgressBar::new(run.steps());
     bar.set_style(
         indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {percent}% ({eta})")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     bar.set_message(format!("simulating {duration} s"));
-    // The trials' loop: the robot receives the command every 50 ms; the dead man needs one.
-    srs_sim::trial::run_open_loop(&mut sim, gait, duration, dt, &mut |k, s| {
-        let done = k + 1;
-        if done % record_every == 0 {
-            rows.push((s.time(), s.pose(), s.bend_angles()));
-        }
-        if done % 1000 == 0 {
-            bar.set_position(done);
-        }
-    })?;
+    let rows = run.run(&mut |done| bar.set_position(done))?;
     bar.finish_and_clear();
-    let summary =
-        srs_studies::open_loop::summarize(&rows.iter().map(|r| (r.0, r.1)).collect::<Vec<_>>());
+    let summary = open_loop::summarize(&rows.iter().map(|r| (r.0, r.1)).collect::<Vec<_>>());
     // The summary before the files: a full disk must not hide what the run did.
     println!(
         "srs sim: scenario {} seed {seed}, {:.2} Hz, phi {:+.2}, {duration} s",
         sc.name, gait.frequency_hz, gait.steering_offset
     );
-    println!(
-        "{:<22} {:>10}",
-        "path length (m)",
-        format!("{:.3}", summary.path_length)
-    );
-    println!(
-        "{:<22} {:>10}",
-        "displacement (m)",
-        format!("{:.3}", summary.displacement)
-    );
-    println!(
-        "{:<22} {:>10}",
-        "mean speed (m/s)",
-        format!("{:.3}", summary.mean_speed)
-    );
-    println!(
-        "{:<22} {:>10}",
-        "heading change (rad)",
-        format!("{:+.3}", summary.heading_change)
-    );
-    let per_m = if summary.path_length > 0.0 {
-        summary.heading_change / summary.path_length
-    } else {
-        0.0
-    };
-    println!(
-        "{:<22} {:>10}",
-        "heading drift (rad/m)",
-        format!("{per_m:+.3}")
-    );
-    write_csv(
-        &a.out.join("path.csv"),
-        "t_s,x_m,y_m,theta_rad",
-        rows.iter().map(|(t, p, _)| vec![*t, p.x, p.y, p.theta]),
-    )?;
-    let header = std::iter::once("t_s".to_owned())
-        .chain((0..modules).map(|i| format!("module{i}_rad")))
-        .collect::<Vec<_>>()
-        .join(",");
-    write_csv(
+    print!("{}", open_loop::summary_table(&summary));
+    crate::outfile::write(&a.out.join("path.csv"), open_loop::path_csv(&rows))?;
+    crate::outfile::write(
         &a.out.join("angles.csv"),
-        &header,
-        rows.iter().map(|(t, _, b)| {
-            std::iter::once(*t)
-                .chain(b[..modules].iter().copied())
-                .collect()
-        }),
+        open_loop::angles_csv(&rows, modules),
     )?;
     let path_panel = Panel {
         title: "centroid path".into(),
