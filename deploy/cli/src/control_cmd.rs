@@ -100,59 +100,6 @@ fn bridges(prefix: &str) -> Vec<Value> {
         .collect()
 }
 
-fn print_bridge(b: &Value) {
-    let s = &b["session"];
-    println!(
-        "\nbridge {} ({}, Zenoh session {}, {} peer(s), {} router(s)){}",
-        b["station"].as_str().unwrap_or("?"),
-        b["mode"].as_str().unwrap_or("?"),
-        if s["open"] == true {
-            "open"
-        } else {
-            "not open"
-        },
-        s["peers"],
-        s["routers"],
-        s["error"]
-            .as_str()
-            .map(|e| format!(": {e}"))
-            .unwrap_or_default()
-    );
-    println!(
-        "  {:<16} {:<6} {:>10} {:>10} {:>10}",
-        "REMOTE STATION", "STATE", "FOR", "RECEIVED", "LAST RX"
-    );
-    let secs = |x: &Value| x.as_f64().map_or("-".into(), |f| format!("{f:.1}s"));
-    for st in b["stations"].as_array().into_iter().flatten() {
-        println!(
-            "  {:<16} {:<6} {:>10} {:>10} {:>10}",
-            st["station"].as_str().unwrap_or("?"),
-            if st["alive"] == true { "alive" } else { "lost" },
-            secs(&st["changed_s_ago"]),
-            st["received"].to_string(),
-            secs(&st["last_rx_s_ago"]),
-        );
-    }
-    println!(
-        "  {:<4} {:<13} {:<8} {:<28} {:>9} {:>5} {:>5} {:>8}",
-        "DIR", "TOPIC", "SNAKES", "ZENOH KEY", "SAMPLES", "DUP", "LOST", "REFUSED"
-    );
-    let n = |x: &Value| x.as_u64().map_or("-".into(), |v| v.to_string());
-    for r in b["routes"].as_array().into_iter().flatten() {
-        println!(
-            "  {:<4} {:<13} {:<8} {:<28} {:>9} {:>5} {:>5} {:>8}",
-            r["dir"].as_str().unwrap_or("?"),
-            r["topic"].as_str().unwrap_or("?"),
-            r["snakes"].as_str().unwrap_or("?"),
-            r["key"].as_str().unwrap_or("?"),
-            n(&r["samples"]),
-            n(&r["duplicates"]),
-            n(&r["lost"]),
-            n(&r["refused"]),
-        );
-    }
-}
-
 pub fn ps(a: &PsArgs) -> Result<()> {
     let text = call_service(&a.live.prefix, CONTROL_SERVICE, ControlOp::Ps, "", "")?;
     let bridges = bridges(&a.live.prefix);
@@ -168,43 +115,7 @@ pub fn ps(a: &PsArgs) -> Result<()> {
         return Ok(());
     }
     let v: Value = serde_json::from_str(&text).context("the supervisor's answer is not JSON")?;
-    println!(
-        "pipeline {}{}",
-        v["pipeline"].as_str().unwrap_or("?"),
-        v["safe_state"]
-            .as_str()
-            .map(|r| format!("  SAFE STATE: {r}"))
-            .unwrap_or_default()
-    );
-    println!(
-        "{:<11} {:<14} {:>8} {:<18} {:>9} {:>8} {:>11} {:>8} {:>8}  LAST ERROR",
-        "ROLE", "IMPL", "PID", "STATE", "UPTIME", "RESTARTS", "RESTART MS", "IN/S", "OUT/S"
-    );
-    let num = |x: &Value, prec: usize| {
-        x.as_f64()
-            .map(|f| format!("{f:.prec$}"))
-            .unwrap_or_else(|| "-".into())
-    };
-    for r in v["roles"].as_array().into_iter().flatten() {
-        println!(
-            "{:<11} {:<14} {:>8} {:<18} {:>9} {:>8} {:>11} {:>8} {:>8}  {}",
-            r["role"].as_str().unwrap_or("?"),
-            r["implementation"].as_str().unwrap_or("?"),
-            r["pid"].as_u64().map_or("-".into(), |p| p.to_string()),
-            r["state"].as_str().unwrap_or("?"),
-            r["uptime_s"]
-                .as_f64()
-                .map_or("-".into(), |s| format!("{s:.1}s")),
-            r["restarts"],
-            num(&r["last_restart_ms"], 0),
-            num(&r["msgs_in_hz"], 1),
-            num(&r["msgs_out_hz"], 1),
-            r["last_error"].as_str().unwrap_or(""),
-        );
-    }
-    for b in &bridges {
-        print_bridge(b);
-    }
+    print!("{}", srs_harness::ps::ps_table(&v, &bridges));
     Ok(())
 }
 

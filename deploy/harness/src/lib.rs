@@ -5,3 +5,4 @@
 pub mod loadtest;
 pub mod chaos;
 pub mod navigate;
+pub mod ps;
