@@ -6,8 +6,8 @@ use crate::sim_cmd::sim_params;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use srs_scenario::Scenario;
+use srs_studies::ilc_report;
 use srs_studies::ilc_study::{IlcStudyConfig, run_study};
-use std::fmt::Write as _;
 use std::path::PathBuf;
 
 #[derive(Debug, Clone, Subcommand)]
@@ -74,105 +74,14 @@ fn ilc_straight(a: &IlcArgs) -> Result<()> {
         "observation period {:.2}–{:.2} s, desired amplitude {:.3} rad (smallest observed)",
         st.observation.0, st.observation.1, st.desired
     );
-    let mut head = format!(
-        "{:>6} {:>7} {:>10} {:>9}",
-        "period", "t_end", "stage", "max err%"
-    );
-    for i in 0..n {
-        let _ = write!(head, "  A+{i}    A-{i}  ");
-    }
-    println!("{head}");
-    let mut csv = String::from("period,t_end_s,stage,max_rel_error,desired_rad");
-    for i in 0..n {
-        let _ = write!(
-            csv,
-            ",amp_pos{i}_rad,amp_neg{i}_rad,duty_pos{i},duty_neg{i}"
-        );
-    }
-    csv.push('\n');
-    for p in &st.periods {
-        let mut line = format!(
-            "{:>6} {:>7.2} {:>10} {:>9}",
-            p.period,
-            p.t_end,
-            format!("{:?}", p.stage).to_lowercase(),
-            if p.max_rel_error.is_finite() {
-                format!("{:.1}", p.max_rel_error * 100.0)
-            } else {
-                "-".into()
-            }
-        );
-        let _ = write!(
-            csv,
-            "{},{:.4},{:?},{:.5},{:.5}",
-            p.period, p.t_end, p.stage, p.max_rel_error, p.desired
-        );
-        for i in 0..n {
-            let _ = write!(line, " {:.3} {:.3}", p.amp_pos[i], p.amp_neg[i]);
-            let _ = write!(
-                csv,
-                ",{:.5},{:.5},{:.5},{:.5}",
-                p.amp_pos[i], p.amp_neg[i], p.duty_pos[i], p.duty_neg[i]
-            );
-        }
-        csv.push('\n');
-        println!("{line}");
-    }
+    let (table, csv) = ilc_report::periods(&st, n);
+    print!("{table}");
     crate::outfile::write(&a.out.join("periods.csv"), csv)?;
-    let mut trace = String::from("t_s,run");
-    for i in 0..n {
-        let _ = write!(trace, ",angle{i}_rad");
-    }
-    trace.push_str(",x_m,y_m,theta_rad\n");
-    for (name, tr) in [("open", &st.open), ("ilc", &st.ilc)] {
-        for k in 0..tr.t.len() {
-            let _ = write!(trace, "{:.4},{name}", tr.t[k]);
-            for v in &tr.angles[k] {
-                let _ = write!(trace, ",{v:.5}");
-            }
-            let p = tr.pose[k];
-            let _ = writeln!(trace, ",{:.5},{:.5},{:.5}", p.x, p.y, p.theta);
-        }
-    }
+    let trace = ilc_report::trace_csv(&st, n);
     crate::outfile::write(&a.out.join("trace.csv"), trace)?;
 
-    let amplitudes_ok = st.error_5th.is_some_and(|e| e <= 0.05);
-    let drift_ok = st.drift_reduction() >= 0.8;
-    let e5 = st
-        .error_5th
-        .map_or("n/a".into(), |e| format!("{:.1} %", e * 100.0));
-    let within = st
-        .first_within_5pct
-        .map_or("never".into(), |k| format!("learning period {k}"));
-    println!();
-    println!("{:<46} {:>14} {:>10}", "target", "measured", "met");
-    println!(
-        "{:<46} {:>14} {:>10}",
-        "8 amplitudes within ±5 % by 5th learning period",
-        e5,
-        yes(amplitudes_ok)
-    );
-    println!("{:<46} {:>14}", "first learning period within ±5 %", within);
-    println!(
-        "{:<46} {:>14}",
-        format!(
-            "heading drift open loop (rad/m, t ≥ {:.1} s)",
-            st.drift_from
-        ),
-        format!("{:.4}", st.drift_open)
-    );
-    println!(
-        "{:<46} {:>14}",
-        "heading drift ILC (rad/m)",
-        format!("{:.4}", st.drift_ilc)
-    );
-    println!(
-        "{:<46} {:>14} {:>10}",
-        "drift reduction (≥ 80 %)",
-        format!("{:.1} %", st.drift_reduction() * 100.0),
-        yes(drift_ok)
-    );
-
+    let (checks, missed) = ilc_report::checks(&st);
+    print!("{checks}");
     let t_end = cfg.duration;
     let mut angle_series: Vec<Series> = (0..n)
         .map(|i| {
@@ -225,18 +134,6 @@ fn ilc_straight(a: &IlcArgs) -> Result<()> {
         a.out.join("trace.csv").display(),
         svg.display()
     );
-    let mut missed = Vec::new();
-    if !amplitudes_ok {
-        missed.push(format!(
-            "amplitudes within ±5 % by the 5th learning period ({e5})"
-        ));
-    }
-    if !drift_ok {
-        missed.push(format!(
-            "drift reduction ≥ 80 % ({:.1} %)",
-            st.drift_reduction() * 100.0
-        ));
-    }
     if missed.is_empty() {
         Ok(())
     } else {
@@ -246,10 +143,6 @@ fn ilc_straight(a: &IlcArgs) -> Result<()> {
         ))
         .into())
     }
-}
-
-fn yes(b: bool) -> &'static str {
-    if b { "yes" } else { "NO" }
 }
 
 #[cfg(test)]
