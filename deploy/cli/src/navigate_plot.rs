@@ -1,7 +1,7 @@
 //! The pictures of `srs navigate`: the plan with its boxes and the snake over time, and the
 //! bending angles.
 
-use crate::plot::{Panel, Series, write_svg};
+use crate::plot::{Panel, Series, angles_panel, write_svg};
 use anyhow::{Result, bail};
 use srs_harness::navigate::{Scored, secs};
 use srs_msgs::{MocapFrame, Path, SnakeState};
@@ -99,23 +99,12 @@ pub fn write_pictures(
         equal_aspect: true,
         ..Default::default()
     };
-    let angle_panel = Panel {
-        title: "bending angles".into(),
-        x_label: "t (s)".into(),
-        y_label: "angle (rad)".into(),
-        series: (0..4)
-            .map(|i| {
-                Series::line(
-                    format!("module {}", i + 1),
-                    states
-                        .iter()
-                        .map(|s| (secs(s.header.stamp_ns), s.angle[i]))
-                        .collect(),
-                )
-            })
-            .collect(),
-        ..Default::default()
-    };
+    let angle_panel = angles_panel(4, |i| {
+        states
+            .iter()
+            .map(|s| (secs(s.header.stamp_ns), s.angle[i]))
+            .collect()
+    });
     for (name, size, panel) in [
         ("navigate.svg", (1000, 800), plan_panel),
         ("angles.svg", (1200, 400), angle_panel),

@@ -201,6 +201,19 @@ where
     Ok(())
 }
 
+/// The "bending angles" panel: one line per module, `angles(i)` the (t, angle) of module i.
+pub fn angles_panel(modules: usize, angles: impl Fn(usize) -> Vec<(f64, f64)>) -> Panel {
+    Panel {
+        title: "bending angles".into(),
+        x_label: "t (s)".into(),
+        y_label: "angle (rad)".into(),
+        series: (0..modules)
+            .map(|i| Series::line(format!("module {}", i + 1), angles(i)))
+            .collect(),
+        ..Default::default()
+    }
+}
+
 /// Writes `panels` in a grid of `rows` × `cols` to an SVG file.
 pub fn write_svg(
     path: &Path,

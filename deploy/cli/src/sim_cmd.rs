@@ -1,7 +1,7 @@
 //! `srs sim`: the simulator open loop, without IPC: centroid path and bending angles to CSV and
 //! SVG, and a summary of how far and how straight the snake went.
 
-use crate::plot::{Panel, Series, write_svg};
+use crate::plot::{Panel, Series, angles_panel, write_svg};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use srs_scenario::Scenario;
@@ -97,20 +97,9 @@ pub fn run(a: &SimArgs) -> Result<()> {
         equal_aspect: true,
         ..Default::default()
     };
-    let angle_panel = Panel {
-        title: "bending angles".into(),
-        x_label: "t (s)".into(),
-        y_label: "angle (rad)".into(),
-        series: (0..modules)
-            .map(|i| {
-                Series::line(
-                    format!("module {}", i + 1),
-                    rows.iter().map(|(t, _, b)| (*t, b[i])).collect(),
-                )
-            })
-            .collect(),
-        ..Default::default()
-    };
+    let angle_panel = angles_panel(modules, |i| {
+        rows.iter().map(|(t, _, b)| (*t, b[i])).collect()
+    });
     let svg = a.out.join("sim.svg");
     write_svg(&svg, (1400, 560), 1, 2, &[path_panel, angle_panel])?;
     println!(
