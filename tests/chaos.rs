@@ -1,4 +1,4 @@
-//! The chaos test (DESIGN §7): `srs chaos` runs the fig10a navigation while every role is
+//! The chaos test (docs/supervision.md): `srs chaos` runs the fig10a navigation while every role is
 //! SIGKILLed in turn (the link included) and one is SIGSTOPped. The snake must still reach the
 //! goal without a collision, every fault must heal (a new process, publishing again), every
 //! sequence gap must be a restarted publisher, and nothing of the run may remain.

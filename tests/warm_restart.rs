@@ -1,6 +1,6 @@
-//! Warm restart (DESIGN §7): a SIGKILLed role restarted by `srs up` costs a gap, not the run.
-//! The ILC resumes its learned duties and iteration, the tracker its waypoint, and a restarted
-//! planner answers the current request again so the path topic holds its path.
+//! Warm restart (docs/run-state.md#checkpoints): a SIGKILLed role restarted by `srs up` costs a
+//! gap, not the run. The ILC resumes its learned duties and iteration, the tracker its waypoint,
+//! and a restarted planner answers the current request again so the path topic holds its path.
 //!
 //! A checkpoint is not trusted: one replaced with a state the role cannot have been in (a sim
 //! pose outside the arena, ILC duties above 1, a tracker waypoint past its path) is refused, said so in the role's log, and the

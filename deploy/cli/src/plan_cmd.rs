@@ -10,7 +10,7 @@ use srs_studies::plan_report::{self, PlanSummary};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// The two planners of DESIGN §4.
+/// The two planners of docs/algorithms.md#bidirectional-search.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum PlannerName {
     Astar,

@@ -2,7 +2,7 @@
 //! navigation run and its score, a fault plan) lives here so it can be called and tested without
 //! parsing arguments or printing. The CLI parses, calls, prints and plots.
 
-pub mod loadtest;
 pub mod chaos;
+pub mod loadtest;
 pub mod navigate;
 pub mod ps;

@@ -1,5 +1,5 @@
-//! Master controller at the snake's tail (DESIGN §6): XBee radio link in, Eq. 1 gait clock,
-//! I2C to the module controllers, dead man, telemetry out.
+//! Master controller at the snake's tail (docs/architecture.md#radio-link-and-firmware): XBee radio
+//! link in, Eq. 1 gait clock, I2C to the module controllers, dead man, telemetry out.
 //!
 //! Chip independent: the bus is any `embedded_hal::i2c::I2c`, time is a millisecond counter
 //! passed in by the caller, and the UART is bytes in ([`Master::on_radio_bytes`]) and a frame
@@ -39,7 +39,8 @@ use srs_wire::{
     CommandPayload, Decoder, Frame, Mode, ModuleTelemetry, TelemetryPayload, TransmitRequest,
 };
 
-/// No valid command for this long vents every chamber (DESIGN §6).
+/// No valid command for this long vents every chamber
+/// (docs/architecture.md#radio-link-and-firmware).
 pub const DEAD_MAN_MS: u32 = 250;
 /// Fixed fields of a 0x10 Transmit Request before its RF data.
 const TX_REQUEST_HEAD: usize = 14;

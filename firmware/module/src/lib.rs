@@ -1,5 +1,6 @@
-//! Module controller (DESIGN §6): one per snake module — Hall curvature sensor, two solenoid
-//! valves, an I2C target at `0x20 + index` implementing the `srs_wire::i2c` register map.
+//! Module controller (docs/architecture.md#radio-link-and-firmware): one per snake module — Hall
+//! curvature sensor, two solenoid valves, an I2C target at `0x20 + index` implementing the
+//! `srs_wire::i2c` register map.
 //!
 //! Chip independent:
 //! * the I2C target side is [`RegisterFile`] (embedded-hal has no target trait): the chip's

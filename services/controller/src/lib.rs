@@ -1,6 +1,7 @@
-//! The controller role (DESIGN §1): snake state and steering in, gait commands out. Two laws
-//! serve it, chosen by the pipeline file: the ILC of paper §4 (Eq. 5, learning once per gait
-//! period) and the appendix's PID baseline (tracking a sinusoid at the control rate).
+//! The controller role (docs/architecture.md#roles-and-data-flow): snake state and steering in,
+//! gait commands out. Two laws serve it, chosen by the pipeline file: the ILC of paper §4 (Eq. 5,
+//! learning once per gait period) and the appendix's PID baseline (tracking a sinusoid at the
+//! control rate).
 //!
 //! Warm restart (docs/run-state.md): a restarted ILC resumes from its predecessor's last command
 //! ([`Resume`]), read back from the command topic's history or from the [`Checkpoint`] the

@@ -1,4 +1,5 @@
-//! `astar`: a true bidirectional A* (DESIGN §4) over the motion primitives of Eq. 6.
+//! `astar`: a true bidirectional A* (docs/algorithms.md#bidirectional-search) over the motion
+//! primitives of Eq. 6.
 //!
 //! * Lattice: nodes keep continuous poses (so every segment is an exact primitive); duplicates are
 //!   pruned on a discretised (x, y, theta) lattice (hybrid-A* style closed set: the first node
@@ -14,9 +15,9 @@
 //!   v dt / alpha_max to the other end (start reversed for the backward tree): admissible and
 //!   consistent, every primitive being a curvature-bounded forward path. f = g + weight * h.
 //! * Meeting: a node generated in one tree meets a node of the other within the connection
-//!   distance with headings within the connection tolerance of opposite (DESIGN §4); the straight
-//!   joining segment is collision-checked; the best meeting cost mu (g + g' + join, the join's
-//!   jump priced by `join_penalty`) is kept.
+//!   distance with headings within the connection tolerance of opposite
+//!   (docs/algorithms.md#bidirectional-search); the straight joining segment is collision-checked;
+//!   the best meeting cost mu (g + g' + join, the join's jump priced by `join_penalty`) is kept.
 //! * Termination: mu <= (1 + slack) * max(fmin_fwd, fmin_bwd) (Pohl's criterion: an unfound
 //!   path costs at least the open minimum of either tree), exhaustion of both open sets (no path
 //!   at this resolution: `NoPath`), or the expansion budget / wall-clock limit (`Timeout`, or the

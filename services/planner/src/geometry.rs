@@ -1,5 +1,6 @@
-//! Poses, the motion primitives of Eq. 6 and the adaptive bounding box (paper §5, DESIGN §4), with
-//! exact collision tests against circles and the arena walls.
+//! Poses, the motion primitives of Eq. 6 and the adaptive bounding box (paper §5,
+//! docs/algorithms.md#eq-6-primitives), with exact collision tests against circles and the arena
+//! walls.
 //!
 //! # Sign convention (checked, and kept everywhere in this crate)
 //!
@@ -12,15 +13,15 @@
 //! it, with a 0.76 m turning radius) would be infeasible. The position terms are therefore used
 //! with the opposite sign of `r` (the forward-driving circle, see [`step_pose`]); the heading update
 //! and the meaning of positive alpha are the paper's. The straight primitive alpha = 0 is the limit:
-//! a segment of length `v dt` along theta (DESIGN §4). `tests::printed_eq6_drives_backwards`
-//! pins the finding.
+//! a segment of length `v dt` along theta (docs/algorithms.md#eq-6-primitives).
+//! `tests::printed_eq6_drives_backwards` pins the finding.
 
 use std::f64::consts::{PI, TAU};
 
 use srs_scenario::Arena;
 
 /// A centroid pose: m, m, rad (CCW from +x): srs-geom's pose ([`Pose::reversed`] is the
-/// backward tree's root, DESIGN §4).
+/// backward tree's root, docs/algorithms.md#bidirectional-search).
 pub use srs_geom::Pose2 as Pose;
 /// Wrap an angle into (-pi, pi]: srs-geom's, the one wrap of the system.
 pub use srs_geom::wrap_angle;
@@ -85,9 +86,9 @@ pub fn step_pose_as_printed(p: Pose, alpha: f64, len: f64) -> Pose {
     )
 }
 
-/// The adaptive bounding box of one primitive (DESIGN §4): the centroid arc shifted by `w_left`
-/// and `w_right` about the same centre of curvature, closed by the segments perpendicular to the
-/// heading at both ends; a rectangle for a straight primitive.
+/// The adaptive bounding box of one primitive (docs/algorithms.md#adaptive-bounding-box): the
+/// centroid arc shifted by `w_left` and `w_right` about the same centre of curvature, closed by the
+/// segments perpendicular to the heading at both ends; a rectangle for a straight primitive.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Footprint {
     /// Straight: `u` in [0, len] along `dir` from `origin`, `v` in [-w_right, w_left] to the left.

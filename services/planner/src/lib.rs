@@ -1,8 +1,8 @@
-//! Path planner of the SRS base station (paper §5, DESIGN §4): motion primitives of Eq. 6, the
-//! adaptive bounding box with exact collision tests, and two planners behind [`Planner`]:
-//! [`PaperPlanner`] (`paper`, the greedy alternation of Fig. 6) and [`AStarPlanner`] (`astar`, a
-//! bidirectional A* over a discretised (x, y, theta) lattice). [`study`] runs the Fig. 7-8 study;
-//! [`svg`] draws a plan or a study.
+//! Path planner of the SRS base station (paper §5, docs/algorithms.md#eq-6-primitives): motion
+//! primitives of Eq. 6, the adaptive bounding box with exact collision tests, and two planners
+//! behind [`Planner`]: [`PaperPlanner`] (`paper`, the greedy alternation of Fig. 6) and
+//! [`AStarPlanner`] (`astar`, a bidirectional A* over a discretised (x, y, theta) lattice).
+//! [`study`] runs the Fig. 7-8 study; [`svg`] draws a plan or a study.
 //!
 //! Pure and deterministic: no IPC, no clocks except the optional wall-clock limit of a request.
 //! [`msgs`] converts the message contracts (plan request in, path out) for the `srs-planner`

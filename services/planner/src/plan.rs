@@ -47,7 +47,8 @@ pub struct Problem {
     pub world: World,
     pub start: Pose,
     pub goal: Pose,
-    /// Connection distance and goal position tolerance, m (DESIGN §4).
+    /// Connection distance and goal position tolerance, m
+    /// (docs/algorithms.md#bidirectional-search).
     pub position_tolerance: f64,
     /// Connection heading tolerance and goal heading tolerance, rad.
     pub heading_tolerance: f64,
@@ -359,7 +360,7 @@ pub(crate) fn pack3(a: i64, b: i64, c: i64) -> u64 {
 }
 
 /// Which tree a node belongs to. Backward nodes live in the reversed frame: the tree grows from
-/// the goal with its heading reversed, driving forward (DESIGN §4).
+/// the goal with its heading reversed, driving forward (docs/algorithms.md#bidirectional-search).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Dir {
     Fwd,

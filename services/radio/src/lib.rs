@@ -1,7 +1,7 @@
-//! The radio link (DESIGN §6), without the serial port: gait commands become XBee Transmit
-//! Requests carrying a versioned postcard payload, and bytes from the radio become telemetry
-//! messages with link quality (RSSI, loss by sequence, command round trip). Malformed,
-//! truncated, out-of-order and duplicate frames are counted and dropped.
+//! The radio link (docs/architecture.md#radio-link-and-firmware), without the serial port: gait
+//! commands become XBee Transmit Requests carrying a versioned postcard payload, and bytes from the
+//! radio become telemetry messages with link quality (RSSI, loss by sequence, command round trip).
+//! Malformed, truncated, out-of-order and duplicate frames are counted and dropped.
 //!
 //! Telemetry arrives as 0x90 Receive Packets (ZigBee/DigiMesh radios) or 0x81 RX16 (legacy
 //! 802.15.4, which also reports RSSI); a direct wired UART to the master, without radios, sends

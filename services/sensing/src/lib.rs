@@ -1,7 +1,8 @@
-//! Sensing (DESIGN §1, paper §2 and §4): the robot's telemetry and the motion-capture markers
-//! become one [`SnakeState`]: bending angles through the sensor calibration, the centroid pose
-//! with a heading averaged over one undulation, the speed, and each module's positive and
-//! negative bending amplitude in the last completed gait period (what the ILC learns from).
+//! Sensing (docs/algorithms.md#sensing-pose-heading-and-amplitudes, paper §2 and §4): the robot's
+//! telemetry and the motion-capture markers become one [`SnakeState`]: bending angles through the
+//! sensor calibration, the centroid pose with a heading averaged over one undulation, the speed,
+//! and each module's positive and negative bending amplitude in the last completed gait period
+//! (what the ILC learns from).
 //!
 //! Pure and deterministic: time comes from the message stamps, never from a clock.
 

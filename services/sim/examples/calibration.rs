@@ -67,7 +67,7 @@ fn main() -> Result<(), srs_sim::SimError> {
     }
 
     println!(
-        "\nturning at 1.5 Hz with amplitude learning (Eq. 5, k = 0.3, DESIGN §4 steering targets:"
+        "\nturning at 1.5 Hz with amplitude learning (Eq. 5, k = 0.3, paper §5.3 steering targets:"
     );
     println!(
         "large-bend side 0.7 rad, small side 0.7 -> 0.4 rad over |phi| 0 -> 0.3), no variation"

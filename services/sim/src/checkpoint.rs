@@ -1,5 +1,5 @@
-//! The simulator's warm-restart checkpoint (DESIGN §7): the pose and the clock of one snake,
-//! saved by the running process and read back by its successor.
+//! The simulator's warm-restart checkpoint (docs/run-state.md#checkpoints): the pose and the clock
+//! of one snake, saved by the running process and read back by its successor.
 //!
 //! A checkpoint is a file anyone with write access to the run directory could have replaced, so
 //! [`decode`] trusts nothing in it: it must be of this format's [`VERSION`], of this role, snake

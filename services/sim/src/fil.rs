@@ -1,5 +1,5 @@
-//! Firmware in the loop (DESIGN §6): the robot's own master and module firmware run on the host
-//! against the simulated physics.
+//! Firmware in the loop (docs/architecture.md#radio-link-and-firmware): the robot's own master and
+//! module firmware run on the host against the simulated physics.
 //!
 //! ```text
 //!  base station ── UART bytes ──▶ Line ──▶ Master ── I2C ──▶ Module ×n ── PWM duties ──▶ Sim

@@ -1,4 +1,4 @@
-//! Planar dynamics of the WPI SRS-4 soft snake (paper §3, DESIGN §5).
+//! Planar dynamics of the WPI SRS-4 soft snake (paper §3, docs/algorithms.md#eq-2-4-dynamics).
 //!
 //! Pure library, no IPC: one [`Sim`] per snake, stepped by the caller.
 //!

@@ -28,7 +28,7 @@ pub struct SimParams {
     pub integrator: IntegratorParams,
 }
 
-/// Geometry and masses (DESIGN §5 reference set).
+/// Geometry and masses (the reference set of docs/algorithms.md#eq-2-4-dynamics).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BodyParams {

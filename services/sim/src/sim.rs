@@ -369,8 +369,9 @@ impl Sim {
 
     /// Drives the valves from outside: `duties[i]` = (A, B) PWM duty of module `i`, as the
     /// module controller's timers put out (A open at the start of each 1/60 s PWM period, B at
-    /// its end, DESIGN §5). From now on the internal gait and its dead man are bypassed — the
-    /// caller is the robot's firmware and owns both — until the next [`Sim::set_command`].
+    /// its end, docs/algorithms.md#eq-1-gait). From now on the internal gait and its dead man are
+    /// bypassed — the caller is the robot's firmware and owns both — until the next
+    /// [`Sim::set_command`].
     pub fn set_valve_duties(&mut self, duties: &[(f32, f32)]) -> Result<(), SimError> {
         if duties.len() != self.n {
             return Err(SimError::ModuleMismatch {

@@ -1,4 +1,4 @@
-//! Physics and behaviour checks of the simulator (DESIGN §5).
+//! Physics and behaviour checks of the simulator (docs/algorithms.md#eq-2-4-dynamics).
 //!
 //! Short runs at the largest allowed step (1 ms) so the debug build stays fast.
 

@@ -11,9 +11,9 @@
 //! An optional rate limit on φ (rad of offset per second) is the paper's own suggestion for the
 //! overshoot after large steering changes (§5.3); it is off by default.
 //!
-//! Warm restart (DESIGN §7): a restarted tracker takes up the path and the waypoint of its
-//! predecessor's [`Checkpoint`] ([`Tracker::resume`]), if it is of this format, role, snake and
-//! config and its path and waypoint are ones the tracker could have been following
+//! Warm restart (docs/run-state.md#checkpoints): a restarted tracker takes up the path and the
+//! waypoint of its predecessor's [`Checkpoint`] ([`Tracker::resume`]), if it is of this format,
+//! role, snake and config and its path and waypoint are ones the tracker could have been following
 //! ([`decode_checkpoint`]). The path stays the current one only while the planner's path of the
 //! same request is the same path: another path of that request replaces it ([`Tracker::follows`]).
 

@@ -1,6 +1,6 @@
-//! The supervisor's control channel (DESIGN §7): `srs ps|restart|stop|start|swap` send one
-//! [`ControlRequest`] over iceoryx2 request-response to the launcher of a prefix and get one
-//! [`ControlResponse`] back.
+//! The supervisor's control channel (docs/architecture.md#supervision):
+//! `srs ps|restart|stop|start|swap` send one [`ControlRequest`] over iceoryx2 request-response to
+//! the launcher of a prefix and get one [`ControlResponse`] back.
 
 use crate::FixedStr;
 use crate::ZeroCopySend;

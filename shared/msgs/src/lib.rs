@@ -1,4 +1,4 @@
-//! Message contracts of the SRS base station (DESIGN §3).
+//! Message contracts of the SRS base station (docs/architecture.md#topics-and-message-contracts).
 //!
 //! Every payload is `#[repr(C)]`, fixed size, `Copy`, pointer-free and derives iceoryx2's
 //! `ZeroCopySend` with an explicit, versioned type name: a process built from another revision

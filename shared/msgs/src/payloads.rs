@@ -7,7 +7,7 @@ use crate::{
 };
 use serde_json::{Value, json};
 
-/// Starts every message (DESIGN §3).
+/// Starts every message (docs/architecture.md#header-stamping).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("srs::Header/v1")]

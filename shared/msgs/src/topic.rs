@@ -6,7 +6,8 @@
 use core::fmt;
 use core::str::FromStr;
 
-/// The topics of DESIGN §3. All but the heartbeat exist once per snake.
+/// The topics of docs/architecture.md#topics-and-message-contracts. All but the heartbeat exist
+/// once per snake.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Topic {
     Telemetry,

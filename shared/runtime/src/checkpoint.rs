@@ -1,7 +1,7 @@
-//! Checkpoints for warm restarts (DESIGN §7): a role saves the little state it needs to carry on
-//! (the ILC's learned duties, the tracker's waypoint, the simulator's pose and clock) and a
-//! restarted process of the same role loads it. iceoryx2 history cannot serve here: it lives in
-//! the publisher, and the publisher is the process that died.
+//! Checkpoints for warm restarts (docs/run-state.md#checkpoints): a role saves the little state it
+//! needs to carry on (the ILC's learned duties, the tracker's waypoint, the simulator's pose and
+//! clock) and a restarted process of the same role loads it. iceoryx2 history cannot serve here: it
+//! lives in the publisher, and the publisher is the process that died.
 //!
 //! One JSON file per role and snake, `<role>-<snake>.json` in the prefix's run directory
 //! ([`crate::RunDir`]: owner-only, never through a symlink), replaced atomically, so a crash

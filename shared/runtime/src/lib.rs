@@ -1,4 +1,4 @@
-//! The service shell of every SRS role binary (DESIGN §1–2).
+//! The service shell of every SRS role binary (docs/architecture.md#layering).
 //!
 //! A role binary is: parse [`CommonArgs`] (plus its own), build its pure state machine, open its
 //! ports through the [`Shell`], and hand a step closure to [`Shell::run`]. The shell owns the

@@ -110,7 +110,7 @@ impl Arena {
 }
 
 /// The goal pose and the tolerances a plan's end must meet (also the bidirectional
-/// connection distance and heading tolerance, DESIGN §4).
+/// connection distance and heading tolerance, docs/algorithms.md#bidirectional-search).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Goal {
     pub pose: PoseSpec,
@@ -832,7 +832,7 @@ fn validate_robot(r: &RobotParams) -> Result<Robot> {
         calibration,
     };
     // The inner side must stay outside the centre of curvature, or the two concentric arcs of the
-    // adaptive box (DESIGN §4) no longer describe the swept area.
+    // adaptive box (docs/algorithms.md#adaptive-bounding-box) no longer describe the swept area.
     for alpha in robot.alphas() {
         if alpha == 0.0 {
             continue;

@@ -1,5 +1,5 @@
 //! Bytes on the robot's wires, shared by the base station radio service and the firmware
-//! (DESIGN §6).
+//! (docs/architecture.md#radio-link-and-firmware).
 //!
 //! * [`xbee`]: XBee API frames in API mode 1 (unescaped) and mode 2 (escaped): an encoder into a
 //!   caller's buffer and a streaming [`Decoder`] that resynchronises after line noise and counts

@@ -172,7 +172,7 @@ mod fixed {
     }
 }
 
-/// Duties of one module for the two half-periods of the gait (DESIGN §4, Eq. 1).
+/// Duties of one module for the two half-periods of the gait (docs/algorithms.md#eq-1-gait).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ModuleDuty {
     /// u⁺ in its positive half-period, 1/[`DUTY_SCALE`].

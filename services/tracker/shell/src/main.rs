@@ -1,12 +1,13 @@
 //! `srs-tracker`: the tracker role. Path + snake state in, steering out.
 //!
-//! Warm restart (DESIGN §7): the tracker saves its path and waypoint in its checkpoint whenever
-//! the waypoint changes; a restarted tracker takes them up before its first step, so it steers on
-//! from that waypoint at once, without waiting for the planner to send the path again (steering
-//! has no history, and a topic's history dies with its publisher). A checkpoint of another
-//! format, snake or config, or with a path or waypoint the tracker cannot have been following, is
-//! refused (logged at warn with the file and the reason) and the tracker waits for the planner's
-//! path; a planner's path of the same request that is not the checkpoint's path replaces it.
+//! Warm restart (docs/run-state.md#checkpoints): the tracker saves its path and waypoint in its
+//! checkpoint whenever the waypoint changes; a restarted tracker takes them up before its first
+//! step, so it steers on from that waypoint at once, without waiting for the planner to send the
+//! path again (steering has no history, and a topic's history dies with its publisher). A
+//! checkpoint of another format, snake or config, or with a path or waypoint the tracker cannot
+//! have been following, is refused (logged at warn with the file and the reason) and the tracker
+//! waits for the planner's path; a planner's path of the same request that is not the checkpoint's
+//! path replaces it.
 
 use anyhow::{Context, Result};
 use clap::Parser;
