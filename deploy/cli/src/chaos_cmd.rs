@@ -14,7 +14,6 @@ use crate::outcome::{Code, Outcome};
 use anyhow::Result;
 use clap::Args;
 use srs_harness::chaos::{self, ChaosConfig, MIN_INTERVAL_S, Monkey};
-use srs_harness::navigate::Producers;
 
 #[derive(Debug, Clone, Args)]
 pub struct ChaosArgs {
@@ -49,8 +48,7 @@ pub fn run(a: &ChaosArgs) -> Result<()> {
     if !(a.nav.speed.is_finite() && a.nav.speed > 0.0 && a.nav.speed <= 50.0) {
         return Err(Outcome::usage(format!("--speed {}: must be in (0, 50]", a.nav.speed)).into());
     }
-    let pipeline = navigate_cmd::pipeline(&a.nav)?;
-    let producers = Producers::of_pipeline(&pipeline);
+    let (pipeline, producers) = navigate_cmd::pipeline(&a.nav)?;
     let cfg = ChaosConfig::new(a.interval, a.rounds, &a.stop_role, &producers);
     let mut monkey = Monkey::new(&cfg, producers.clone());
     let planned = chaos::planned_time_s(&navigate_cmd::scenario(&a.nav)?)?;

@@ -76,7 +76,8 @@ pub fn out_dir(a: &NavArgs) -> Result<PathBuf> {
 }
 
 /// The pipeline of a run, with `srs chaos`'s supervision when it sets one.
-pub fn pipeline(a: &NavArgs) -> Result<Pipeline> {
+/// The pipeline to run and who produces the topics the run watches, by the file's graph.
+pub fn pipeline(a: &NavArgs) -> Result<(Pipeline, Producers)> {
     let path = a
         .pipeline
         .clone()
@@ -85,7 +86,9 @@ pub fn pipeline(a: &NavArgs) -> Result<Pipeline> {
     if let Some(s) = &a.supervision {
         pipeline.supervision = s.clone();
     }
-    Ok(pipeline)
+    let producers = Producers::of_pipeline(&pipeline)
+        .with_context(|| format!("pipeline {}", path.display()))?;
+    Ok((pipeline, producers))
 }
 
 /// What the terminal shows while the run goes: the banner, the plan, a progress bar.
@@ -164,7 +167,7 @@ pub fn run_with(a: &NavArgs, extra: &mut dyn Observer) -> Result<Summary> {
     crate::outfile::write(&tracker_cfg, tcfg)?;
     let tracker_config = std::fs::canonicalize(&tracker_cfg)
         .with_context(|| format!("resolving {}", tracker_cfg.display()))?;
-    let pipeline = pipeline(a)?;
+    let (pipeline, producers) = pipeline(a)?;
     let exe_dir = std::env::current_exe()?
         .parent()
         .map(PathBuf::from)
@@ -178,7 +181,7 @@ pub fn run_with(a: &NavArgs, extra: &mut dyn Observer) -> Result<Summary> {
     let spec = RunSpec {
         scenario: &sc,
         scenario_file,
-        producers: Producers::of_pipeline(&pipeline),
+        producers,
         pipeline,
         speed: a.speed,
         timeout: a.timeout,

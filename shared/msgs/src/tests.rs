@@ -179,3 +179,17 @@ proptest::proptest! {
         proptest::prop_assert!(FixedStr::<24>::new_marked(&s).as_str().len() <= 24);
     }
 }
+
+#[test]
+fn latched_topics_keep_a_history_for_late_joiners() {
+    use crate::topic::Topic;
+    for t in Topic::ALL {
+        if !t.is_streamed() {
+            assert!(
+                t.qos().history >= 1,
+                "{t:?} is latched but keeps no history"
+            );
+        }
+    }
+    assert!(!Topic::Path.is_streamed() && Topic::Command.is_streamed());
+}

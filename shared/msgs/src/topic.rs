@@ -60,6 +60,13 @@ impl Topic {
         }
     }
 
+    /// Whether the topic is published continuously, at a rate: its next sample shows that a
+    /// restarted producer is back. The others are latched: published once (the world) or once
+    /// per request (a plan request, its path) and kept in the history for late joiners.
+    pub const fn is_streamed(self) -> bool {
+        !matches!(self, Topic::World | Topic::PlanRequest | Topic::Path)
+    }
+
     /// Whether one service carries every snake (the header says which).
     pub const fn is_global(self) -> bool {
         matches!(self, Topic::Heartbeat)

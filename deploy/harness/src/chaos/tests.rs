@@ -6,7 +6,7 @@ fn producers() -> Producers {
     let p =
         Pipeline::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../pipelines/navigate.toml").as_ref())
             .unwrap();
-    Producers::of_pipeline(&p)
+    Producers::of_pipeline(&p).unwrap()
 }
 
 fn cfg(rounds: u32, interval: f64) -> ChaosConfig {

@@ -12,7 +12,7 @@ pub mod graph;
 pub mod report;
 pub mod score;
 
-pub use graph::{Producer, Producers};
+pub use graph::{Producer, Producers, ProducersError};
 pub use score::{
     Asked, Ending, GoalJudgement, Record, Scored, Summary, TopicStats, body_points, judge_goal,
     score, secs,
