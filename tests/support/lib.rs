@@ -21,19 +21,26 @@ pub fn bin_dir() -> PathBuf {
         .to_owned()
 }
 
-/// Path of a workspace binary, building the workspace's binaries once if it is missing
-/// (e.g. `cargo test -p srs-e2e` alone does not build other packages' binaries).
+/// Path of a workspace binary. The workspace's binaries are built once per test process, always:
+/// `cargo test` builds only the test targets, so a binary left by an earlier build would
+/// otherwise be tested in place of the code under test (a no-op build when they are fresh).
 pub fn bin(name: &str) -> PathBuf {
-    let p = bin_dir().join(name);
-    if !p.is_file() {
+    static BUILT: std::sync::Once = std::sync::Once::new();
+    BUILT.call_once(|| {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        // The profile of this test build (target/debug is the dev profile's directory).
+        let profile = match bin_dir().file_name().and_then(|n| n.to_str()) {
+            Some("debug") | None => "dev".to_owned(),
+            Some(p) => p.to_owned(),
+        };
         let status = Command::new(cargo)
-            .args(["build", "--workspace", "--bins"])
+            .args(["build", "--workspace", "--bins", "--profile", &profile])
             .current_dir(env!("CARGO_MANIFEST_DIR"))
             .status()
             .expect("running cargo build");
         assert!(status.success(), "cargo build --workspace --bins failed");
-    }
+    });
+    let p = bin_dir().join(name);
     assert!(
         p.is_file(),
         "binary {} not found after building",
