@@ -2,9 +2,7 @@
 //! (text, Graphviz DOT, or an SVG drawn in layers by start order).
 
 use anyhow::{Context, Result, anyhow};
-use plotters::prelude::*;
-use plotters::style::text_anchor::{HPos, Pos, VPos};
-use srs_supervisor::{Layout, Pipeline, PipelineError};
+use srs_supervisor::{Pipeline, PipelineError};
 use std::path::PathBuf;
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -44,7 +42,8 @@ pub fn run(a: &GraphArgs) -> Result<()> {
             return Err(crate::outcome::Outcome::usage("--format svg needs --out FILE.svg").into());
         };
         let layout = p.graph_layout().map_err(label)?;
-        draw(&layout, &p.name, out)?;
+        crate::outfile::write_svg(out, srs_plots::graph::svg(&layout, &p.name))
+            .with_context(|| format!("drawing the graph of pipeline {:?}", p.name))?;
         println!(
             "srs graph: drew {} ({} roles)",
             out.display(),
@@ -65,102 +64,6 @@ pub fn run(a: &GraphArgs) -> Result<()> {
         None => print!("{text}"),
     }
     Ok(())
-}
-
-const BOX: (i32, i32) = (150, 44);
-const GAP: (i32, i32) = (130, 46);
-const MARGIN: i32 = 40;
-
-fn centre(layer: usize, row: usize) -> (i32, i32) {
-    (
-        MARGIN + layer as i32 * (BOX.0 + GAP.0) + BOX.0 / 2,
-        MARGIN + 30 + row as i32 * (BOX.1 + GAP.1) + BOX.1 / 2,
-    )
-}
-
-/// Boxes in columns by layer, an arrow per edge labelled with its topic (grey: history).
-fn draw(l: &Layout, name: &str, out: &std::path::Path) -> Result<()> {
-    let w = 2 * MARGIN + l.layers as i32 * (BOX.0 + GAP.0) - GAP.0;
-    let h = 2 * MARGIN + 30 + l.rows as i32 * (BOX.1 + GAP.1) - GAP.1;
-    let size = (w.max(300) as u32, h.max(160) as u32);
-    crate::plot::svg_grid(out, size, 1, 1, &[l], |area, l| {
-        let e = |e: DrawingAreaErrorKind<_>| anyhow!("{e}");
-        let font = ("sans-serif", 13).into_font();
-        let small = ("sans-serif", 11).into_font();
-        area.draw(&Text::new(
-            format!("pipeline {name}"),
-            (MARGIN, 16),
-            font.clone(),
-        ))
-        .map_err(e)?;
-        for (k, &(from, topic, to, history)) in l.edges.iter().enumerate() {
-            let (a, b) = (&l.nodes[from], &l.nodes[to]);
-            let (ax, ay) = centre(a.layer, a.row);
-            let (bx, by) = centre(b.layer, b.row);
-            let colour = if history {
-                RGBColor(150, 150, 150)
-            } else {
-                BLACK
-            };
-            // Forward: right side to left side; backward or within a layer: under the boxes.
-            let pts = if b.layer > a.layer {
-                vec![(ax + BOX.0 / 2, ay), (bx - BOX.0 / 2, by)]
-            } else {
-                let drop = MARGIN / 2 + (k as i32 % 4) * 6;
-                let low = ay.max(by) + BOX.1 / 2 + drop;
-                vec![
-                    (ax, ay + BOX.1 / 2),
-                    (ax, low),
-                    (bx + 8, low),
-                    (bx + 8, by + BOX.1 / 2),
-                ]
-            };
-            area.draw(&PathElement::new(pts.clone(), colour.stroke_width(1)))
-                .map_err(e)?;
-            let (tx, ty) = pts[pts.len() - 1];
-            let head = if b.layer > a.layer {
-                vec![(tx, ty), (tx - 8, ty - 4), (tx - 8, ty + 4)]
-            } else {
-                vec![(tx, ty), (tx - 4, ty + 8), (tx + 4, ty + 8)]
-            };
-            area.draw(&Polygon::new(head, colour.filled())).map_err(e)?;
-            let (p, q) = (pts[pts.len() / 2 - 1], pts[pts.len() / 2]);
-            let mid = ((p.0 + q.0) / 2, (p.1 + q.1) / 2 - 4 - (k as i32 % 2) * 11);
-            let style = small
-                .clone()
-                .color(&colour)
-                .pos(Pos::new(HPos::Center, VPos::Bottom));
-            area.draw(&Text::new(topic.to_string(), mid, style))
-                .map_err(e)?;
-        }
-        for n in &l.nodes {
-            let (x, y) = centre(n.layer, n.row);
-            let corners = [
-                (x - BOX.0 / 2, y - BOX.1 / 2),
-                (x + BOX.0 / 2, y + BOX.1 / 2),
-            ];
-            area.draw(&Rectangle::new(corners, WHITE.filled()))
-                .map_err(e)?;
-            area.draw(&Rectangle::new(corners, BLACK.stroke_width(1)))
-                .map_err(e)?;
-            let mid = Pos::new(HPos::Center, VPos::Center);
-            area.draw(&Text::new(
-                n.name.clone(),
-                (x, y - 7),
-                TextStyle::from(font.clone()).pos(mid),
-            ))
-            .map_err(e)?;
-            let below = n.implementation.as_deref().unwrap_or("tool or bridge");
-            area.draw(&Text::new(
-                below.to_owned(),
-                (x, y + 9),
-                TextStyle::from(small.clone()).pos(mid),
-            ))
-            .map_err(e)?;
-        }
-        Ok(())
-    })
-    .with_context(|| format!("drawing the graph of pipeline {name:?}"))
 }
 
 #[cfg(test)]

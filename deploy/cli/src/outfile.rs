@@ -21,6 +21,14 @@ pub fn write(path: &Path, bytes: impl AsRef<[u8]>) -> Result<()> {
     result
 }
 
+/// Writes an SVG drawn by `srs_plots` to `path`, or says that drawing it failed.
+pub fn write_svg(path: &Path, svg: Result<String>) -> Result<()> {
+    write(
+        path,
+        svg.with_context(|| format!("drawing {}", path.display()))?,
+    )
+}
+
 /// Creates `dir` and its parents, naming it when that fails.
 pub fn create_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))

@@ -2,22 +2,16 @@
 //! ILC and PID over several seeded snakes, and the bending-angle MSE against the PID's sinusoid.
 //! `--tune` runs the PID gain grid search instead (how the gains in `pid.toml` were chosen).
 
-use crate::plot::{Panel, Series, write_svg};
 use crate::sim_cmd::sim_params;
 use anyhow::{Context, Result, ensure};
 use clap::{Args, ValueEnum};
 use srs_scenario::Scenario;
 use srs_studies::fig_a1;
-use srs_studies::harness::Law;
 use srs_studies::sweep::{
-    AngleTrace, GainsToml, PidAmplitude, RunResult, Stats, SweepConfig, SweepResult, TuneConfig,
-    load_controller_config, run_count, run_sweep, tune_pid,
+    GainsToml, PidAmplitude, SweepConfig, SweepResult, TuneConfig, load_controller_config,
+    run_count, run_sweep, tune_pid,
 };
 use std::path::PathBuf;
-
-const ILC_RGB: (u8, u8, u8) = (31, 119, 180);
-const PID_RGB: (u8, u8, u8) = (214, 39, 40);
-const REF_RGB: (u8, u8, u8) = (0, 0, 0);
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum AmplitudeArg {
@@ -169,18 +163,10 @@ fn write_outputs(a: &CmdArgs, cfg: &SweepConfig, res: &SweepResult) -> Result<()
     let traces_csv = a.out.join("traces.csv");
     crate::outfile::write(&traces_csv, fig_a1::traces_csv(res))?;
 
-    let mut panels = vec![speed_panel(res)];
-    for &f in &cfg.trace_frequencies {
-        panels.push(trace_panel(res, f, cfg.trace_module));
-    }
+    let panels = srs_plots::studies::fig_a1(res, &cfg.trace_frequencies, cfg.trace_module);
     let svg = a.out.join("fig-a1.svg");
-    write_svg(
-        &svg,
-        (600 * panels.len() as u32, 500),
-        1,
-        panels.len(),
-        &panels,
-    )?;
+    let size = (600 * panels.len() as u32, 500);
+    crate::outfile::write_svg(&svg, srs_plots::svg(size, 1, panels.len(), &panels))?;
     println!(
         "\nwrote {}, {}, {}, {}",
         sweep_csv.display(),
@@ -189,89 +175,6 @@ fn write_outputs(a: &CmdArgs, cfg: &SweepConfig, res: &SweepResult) -> Result<()
         svg.display()
     );
     Ok(())
-}
-
-fn speed_panel(res: &SweepResult) -> Panel {
-    let line = |g: fn(&srs_studies::sweep::SweepRow) -> Stats, k: f64| -> Vec<(f64, f64)> {
-        res.rows
-            .iter()
-            .map(|r| {
-                let s = g(r);
-                (r.frequency, s.mean + k * s.sd)
-            })
-            .collect()
-    };
-    let mut series = Vec::new();
-    for (name, rgb, g) in [
-        (
-            "ILC",
-            ILC_RGB,
-            (|r| r.ilc_speed) as fn(&srs_studies::sweep::SweepRow) -> Stats,
-        ),
-        ("PID", PID_RGB, |r| r.pid_speed),
-    ] {
-        series.push(Series::line(name, line(g, 0.0)).with_color(rgb));
-        series.push(Series::dashed(format!("{name} ± sd"), line(g, 1.0)).with_color(rgb));
-        series.push(Series::dashed("", line(g, -1.0)).with_color(rgb));
-    }
-    Panel {
-        title: "A: speed vs gait frequency (mean ± sd over seeds)".into(),
-        x_label: "gait frequency (Hz)".into(),
-        y_label: "speed (m/s)".into(),
-        series,
-        ..Default::default()
-    }
-}
-
-fn trace_panel(res: &SweepResult, f: f64, module: usize) -> Panel {
-    let pts = |tr: &AngleTrace, v: &[f64]| -> Vec<(f64, f64)> {
-        let t0 = tr.t.first().copied().unwrap_or(0.0);
-        tr.t.iter()
-            .zip(v)
-            .map(|(t, a)| (t - t0, a.to_degrees()))
-            .collect()
-    };
-    let (ilc, pid) = (res.trace(Law::Ilc, f), res.trace(Law::Pid, f));
-    let mut series = Vec::new();
-    // The reference first (black), so the responses draw over it.
-    if let Some(tr) = ilc.or(pid) {
-        series
-            .push(Series::dashed("reference A·sin ψ", pts(tr, &tr.reference)).with_color(REF_RGB));
-    }
-    for (law, rgb, tr) in [(Law::Ilc, ILC_RGB, ilc), (Law::Pid, PID_RGB, pid)] {
-        if let Some(tr) = tr {
-            series.push(Series::line(law.as_str(), pts(tr, &tr.angle)).with_color(rgb));
-        }
-    }
-    // With --pid-amplitude config the PID's reference differs from the ILC's.
-    if let (Some(a), Some(b)) = (ilc, pid) {
-        let differs = a
-            .reference
-            .iter()
-            .zip(&b.reference)
-            .any(|(x, y)| (x - y).abs() > 1e-6);
-        if differs {
-            series.push(Series::dashed("PID reference", pts(b, &b.reference)).with_color(PID_RGB));
-        }
-    }
-    let mse = |law: Law| {
-        res.runs
-            .iter()
-            .find(|r: &&RunResult| r.law == law && (r.frequency - f).abs() < 1e-9)
-            .map_or(f64::NAN, |r| r.mse_deg2)
-    };
-    Panel {
-        title: format!(
-            "B: module {}, {f:.1} Hz (MSE ILC {:.1}, PID {:.1} deg²)",
-            module + 1,
-            mse(Law::Ilc),
-            mse(Law::Pid)
-        ),
-        x_label: "t (s), last two periods, first seed; MSE over all modules".into(),
-        y_label: "bending angle (deg)".into(),
-        series,
-        ..Default::default()
-    }
 }
 
 fn tune(a: &CmdArgs, cfg: &SweepConfig) -> Result<()> {

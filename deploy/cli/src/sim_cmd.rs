@@ -1,7 +1,6 @@
 //! `srs sim`: the simulator open loop, without IPC: centroid path and bending angles to CSV and
 //! SVG, and a summary of how far and how straight the snake went.
 
-use crate::plot::{Panel, Series, angles_panel, write_svg};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use srs_scenario::Scenario;
@@ -86,22 +85,9 @@ pub fn run(a: &SimArgs) -> Result<()> {
         &a.out.join("angles.csv"),
         open_loop::angles_csv(&rows, modules),
     )?;
-    let path_panel = Panel {
-        title: "centroid path".into(),
-        x_label: "x (m)".into(),
-        y_label: "y (m)".into(),
-        series: vec![Series::line(
-            "centroid",
-            rows.iter().map(|(_, p, _)| (p.x, p.y)).collect(),
-        )],
-        equal_aspect: true,
-        ..Default::default()
-    };
-    let angle_panel = angles_panel(modules, |i| {
-        rows.iter().map(|(t, _, b)| (*t, b[i])).collect()
-    });
     let svg = a.out.join("sim.svg");
-    write_svg(&svg, (1400, 560), 1, 2, &[path_panel, angle_panel])?;
+    let panels = srs_plots::studies::sim(&rows, modules);
+    crate::outfile::write_svg(&svg, srs_plots::svg((1400, 560), 1, 2, &panels))?;
     println!(
         "wrote {}, {}, {}",
         a.out.join("path.csv").display(),

@@ -1,7 +1,6 @@
 //! `srs study …`: the commands that reproduce the paper's figures on the simulator.
 
 use crate::outcome::{Outcome, STUDY_EXIT, positive};
-use crate::plot::{Panel, Series, write_svg};
 use crate::sim_cmd::sim_params;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
@@ -82,52 +81,9 @@ fn ilc_straight(a: &IlcArgs) -> Result<()> {
 
     let (checks, missed) = ilc_report::checks(&st);
     print!("{checks}");
-    let t_end = cfg.duration;
-    let mut angle_series: Vec<Series> = (0..n)
-        .map(|i| {
-            Series::line(
-                format!("module {}", i + 1),
-                st.ilc
-                    .t
-                    .iter()
-                    .zip(&st.ilc.angles)
-                    .map(|(t, a)| (*t, a[i]))
-                    .collect(),
-            )
-        })
-        .collect();
-    angle_series.push(Series::dashed(
-        "desired",
-        vec![(st.observation.1, st.desired), (t_end, st.desired)],
-    ));
-    angle_series.push(Series::dashed(
-        "",
-        vec![(st.observation.1, -st.desired), (t_end, -st.desired)],
-    ));
-    let angles = Panel {
-        title: "A: bending angles under ILC (observation period between the pink lines)".into(),
-        x_label: "t (s)".into(),
-        y_label: "bending angle (rad)".into(),
-        series: angle_series,
-        vlines: vec![st.observation.0, st.observation.1],
-        ..Default::default()
-    };
-    let paths = Panel {
-        title: "B: centroid, open loop vs ILC (same seed)".into(),
-        x_label: "x (m)".into(),
-        y_label: "y (m)".into(),
-        series: vec![
-            Series::line(
-                "open loop",
-                st.open.pose.iter().map(|p| (p.x, p.y)).collect(),
-            ),
-            Series::line("ILC", st.ilc.pose.iter().map(|p| (p.x, p.y)).collect()),
-        ],
-        equal_aspect: true,
-        ..Default::default()
-    };
     let svg = a.out.join("fig4.svg");
-    write_svg(&svg, (1500, 600), 1, 2, &[angles, paths])?;
+    let panels = srs_plots::studies::fig4(&st, n, cfg.duration);
+    crate::outfile::write_svg(&svg, srs_plots::svg((1500, 600), 1, 2, &panels))?;
     println!(
         "\nwrote {}, {}, {}",
         a.out.join("periods.csv").display(),

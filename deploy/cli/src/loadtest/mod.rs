@@ -1,16 +1,14 @@
 //! `srs loadtest`: load test of the pipeline (issue 9). The engine is
 //! [`srs_harness::loadtest`]: the flags become its request, it runs, and here its report is
-//! printed (`print.rs`), plotted into `latency.svg` (`plot.rs`) and written to `report.json`,
+//! printed (`print.rs`), plotted into `latency.svg` (`srs_plots::latency`) and written to `report.json`,
 //! and its verdicts become the exit code.
 
-mod plot;
 mod print;
 
 use crate::outcome::Outcome;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use plot::plot;
 use print::{print_report, say, step_line};
 use srs_harness::loadtest::{Chain, Host, Plan, Request, StepResult, verdict};
 use srs_loadgen::payload;
@@ -250,7 +248,7 @@ pub fn run(a: &LoadArgs) -> Result<()> {
     let json = out.join("report.json");
     crate::outfile::write(&json, serde_json::to_string_pretty(&report)?)?;
     let svg = out.join("latency.svg");
-    plot(&svg, &report)?;
+    crate::outfile::write_svg(&svg, srs_plots::latency::svg(&report))?;
     println!("\nwrote {} and {}", json.display(), svg.display());
     if report.interrupted {
         return Err(Outcome::interrupted(

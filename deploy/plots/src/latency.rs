@@ -1,12 +1,11 @@
 //! `latency.svg`: the engine's charts ([`srs_harness::loadtest::charts`]) drawn, in a grid.
 
-use crate::plot::PALETTE;
+use crate::panel::PALETTE;
 use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 use srs_harness::loadtest::Report;
 use srs_harness::loadtest::charts::{Chart, charts};
 use srs_harness::loadtest::goals::us;
-use std::path::Path;
 
 /// Where the data is not: latency rises to the right in every chart here.
 fn legend_at(c: &Chart) -> SeriesLabelPosition {
@@ -122,7 +121,8 @@ where
     Ok(())
 }
 
-pub(super) fn plot(path: &Path, r: &Report) -> Result<()> {
+/// `latency.svg` of a load-test report: its charts in a grid of two columns.
+pub fn svg(r: &Report) -> Result<String> {
     let charts = charts(r);
     let n = charts.len().max(1);
     let cols = if n == 1 { 1 } else { 2 };
@@ -130,7 +130,7 @@ pub(super) fn plot(path: &Path, r: &Report) -> Result<()> {
     let size = (700 * cols as u32, 450 * rows as u32);
     // A closure, not `draw` itself: `svg_grid` needs it for every backend lifetime.
     #[allow(clippy::redundant_closure)]
-    crate::plot::svg_grid(path, size, rows, cols, &charts, |a, c| draw(a, c))
+    crate::svg_grid(size, rows, cols, &charts, |a, c| draw(a, c))
 }
 
 #[cfg(test)]
@@ -143,17 +143,14 @@ mod tests {
         let series = report(&[(1, 64), (1, 4096), (1, 1 << 20)], false);
         let sweep = report(&[(1, 224), (2, 224), (2, 224), (2, 224), (4, 224)], true);
         let single = report(&[(1, 224)], false);
-        let dir = std::env::temp_dir().join(format!("srs-loadtest-plot-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
         for (name, r) in [("series", &series), ("sweep", &sweep), ("single", &single)] {
-            let p = dir.join(format!("{name}.svg"));
-            plot(&p, r).unwrap();
-            let text = std::fs::read_to_string(&p).unwrap();
+            let text = svg(r).unwrap();
             assert!(
-                text.contains("<svg") && text.contains("end to end"),
+                text.starts_with("<svg")
+                    && text.contains("end to end")
+                    && text.contains("latency, µs"),
                 "{name}"
             );
         }
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

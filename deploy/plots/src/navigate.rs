@@ -1,24 +1,21 @@
 //! The pictures of `srs navigate`: the plan with its boxes and the snake over time, and the
 //! bending angles.
 
-use crate::plot::{Panel, Series, angles_panel, write_svg};
+use crate::{Panel, Series, angles_panel, svg};
 use anyhow::{Result, bail};
 use srs_harness::navigate::{Scored, secs};
 use srs_msgs::{MocapFrame, Path, SnakeState};
 use srs_scenario::Scenario;
-use std::path::Path as FsPath;
 
 /// `navigate.svg` (arena, obstacles, boxes, plan, body outlines every 2 s, centroid track) and
-/// `angles.svg`; the files that could not be written, said.
-pub fn write_pictures(
-    out: &FsPath,
+/// `angles.svg`: each file name with its SVG, or why it could not be drawn.
+pub fn pictures(
     sc: &Scenario,
     path: &Path,
     scored: &Scored,
     states: &[SnakeState],
     mocap: &[&MocapFrame],
-) -> Result<Vec<String>> {
-    let mut failed = Vec::new();
+) -> Result<[(&'static str, Result<String>); 2]> {
     // The picture: arena, obstacles, boxes, plan, body outlines every 2 s, centroid track.
     let Some(arena) = sc.arena.as_ref() else {
         bail!("scenario without an arena");
@@ -105,13 +102,8 @@ pub fn write_pictures(
             .map(|s| (secs(s.header.stamp_ns), s.angle[i]))
             .collect()
     });
-    for (name, size, panel) in [
-        ("navigate.svg", (1000, 800), plan_panel),
-        ("angles.svg", (1200, 400), angle_panel),
-    ] {
-        if let Err(e) = write_svg(&out.join(name), size, 1, 1, &[panel]) {
-            failed.push(format!("{e:#}"));
-        }
-    }
-    Ok(failed)
+    Ok([
+        ("navigate.svg", svg((1000, 800), 1, 1, &[plan_panel])),
+        ("angles.svg", svg((1200, 400), 1, 1, &[angle_panel])),
+    ])
 }

@@ -1,9 +1,8 @@
 //! SVG figures for the commands that reproduce the paper's plots: panels of lines and points,
 //! optionally with equal axes (paths in the plane), marker lines and circles (obstacles).
 
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Result, anyhow};
 use plotters::prelude::*;
-use std::path::Path;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Style {
@@ -60,7 +59,7 @@ pub struct Panel {
 }
 
 /// Line colours, in order (matplotlib's tab10).
-pub(crate) const PALETTE: [RGBColor; 8] = [
+pub const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -214,43 +213,32 @@ pub fn angles_panel(modules: usize, angles: impl Fn(usize) -> Vec<(f64, f64)>) -
     }
 }
 
-/// Writes `panels` in a grid of `rows` × `cols` to an SVG file.
-pub fn write_svg(
-    path: &Path,
-    size: (u32, u32),
-    rows: usize,
-    cols: usize,
-    panels: &[Panel],
-) -> Result<()> {
+/// The SVG of `panels` in a grid of `rows` × `cols`.
+pub fn svg(size: (u32, u32), rows: usize, cols: usize, panels: &[Panel]) -> Result<String> {
     // A closure, not `draw_panel` itself: `svg_grid` needs it for every backend lifetime.
     #[allow(clippy::redundant_closure)]
-    svg_grid(path, size, rows, cols, panels, |a, p| draw_panel(a, p))
+    svg_grid(size, rows, cols, panels, |a, p| draw_panel(a, p))
 }
 
-/// An SVG of `items` drawn by `draw`, one per cell of a `rows` × `cols` grid. Drawn in memory,
-/// then written whole by [`crate::outfile::write`].
+/// An SVG of `items` drawn by `draw`, one per cell of a `rows` × `cols` grid, drawn in memory.
 pub fn svg_grid<T>(
-    path: &Path,
     size: (u32, u32),
     rows: usize,
     cols: usize,
     items: &[T],
     draw: impl for<'a> Fn(&DrawingArea<SVGBackend<'a>, plotters::coord::Shift>, &T) -> Result<()>,
-) -> Result<()> {
+) -> Result<String> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-        let drawn = || -> Result<()> {
-            root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-            let areas = root.split_evenly((rows.max(1), cols.max(1)));
-            for (area, item) in areas.iter().zip(items) {
-                draw(area, item)?;
-            }
-            root.present().map_err(|e| anyhow!("{e}"))
-        };
-        drawn().with_context(|| format!("drawing {}", path.display()))?;
+        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+        let areas = root.split_evenly((rows.max(1), cols.max(1)));
+        for (area, item) in areas.iter().zip(items) {
+            draw(area, item)?;
+        }
+        root.present().map_err(|e| anyhow!("{e}"))?;
     }
-    crate::outfile::write(path, svg)
+    Ok(svg)
 }
 
 #[cfg(test)]
@@ -258,13 +246,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn writes_a_two_panel_svg() {
-        let dir = std::env::temp_dir().join(format!("srs-plot-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("t.svg");
+    fn draws_a_two_panel_svg() {
         let panels = [
             Panel {
                 title: "path".into(),
+                x_label: "x (m)".into(),
                 series: vec![Series::line("a", vec![(0.0, 0.0), (1.0, 0.5)])],
                 circles: vec![(0.5, 0.5, 0.1)],
                 equal_aspect: true,
@@ -272,6 +258,7 @@ mod tests {
             },
             Panel {
                 title: "angles".into(),
+                y_label: "angle (rad)".into(),
                 series: vec![Series::dashed(
                     "b",
                     vec![(0.0, 1.0), (2.0, f64::NAN), (3.0, 0.0)],
@@ -280,9 +267,17 @@ mod tests {
                 ..Default::default()
             },
         ];
-        write_svg(&p, (800, 400), 1, 2, &panels).unwrap();
-        let text = std::fs::read_to_string(&p).unwrap();
-        assert!(text.contains("<svg") && text.contains("path") && text.contains("angles"));
-        std::fs::remove_dir_all(&dir).unwrap();
+        let text = svg((800, 400), 1, 2, &panels).unwrap();
+        assert!(text.starts_with("<svg"));
+        for label in [
+            "path",
+            "angles",
+            "x (m)",
+            "angle (rad)",
+            ">\na\n<",
+            ">\nb\n<",
+        ] {
+            assert!(text.contains(label), "{label}");
+        }
     }
 }
