@@ -1,11 +1,12 @@
 //! `srs ps|restart|stop|start|swap`: one request to the supervisor of a prefix over iceoryx2
 //! request-response (`srs/control`), one answer back.
 
-use crate::live::{LiveArgs, PrefixArgs, cli_node};
+use crate::live::{LiveArgs, PrefixArgs};
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 use iceoryx2::prelude::*;
 use serde_json::Value;
+use srs_harness::live::cli_node;
 use srs_runtime::msgs::{CONTROL_SERVICE, ControlOp, ControlRequest, ControlResponse, FixedStr};
 use std::time::{Duration, Instant};
 

@@ -1,32 +1,14 @@
-//! Live inspection of a running prefix: topics, echo, hz, nodes.
+//! Live inspection of a running prefix: its topics with their ports, its nodes, the messages of
+//! one topic (decoded, `echo`) or their timing (`hz`), and the firmware-in-the-loop robot's
+//! faults. The CLI (`srs topics`, `echo`, `hz`, `nodes`, `fil`) prints what these return.
 
 use anyhow::{Result, anyhow, bail};
-use clap::Args;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as StaticPattern;
 use iceoryx2_bb_container::string::String as _;
 use srs_runtime::msgs::*;
 use srs_runtime::{iox_config, open_pubsub};
-
-#[derive(Debug, Clone, Args)]
-pub struct LiveArgs {
-    /// iceoryx2 prefix of the pipeline to inspect.
-    #[arg(long, default_value = "srs_", env = "SRS_PREFIX", value_parser = srs_runtime::parse_prefix)]
-    pub prefix: String,
-    /// Snake for topic names given without one.
-    #[arg(long, default_value_t = 0, env = "SRS_SNAKE")]
-    pub snake: u16,
-}
-
-/// The prefix of a running pipeline, for the commands that look at or act on all of it (no
-/// snake: they are not per snake).
-#[derive(Debug, Clone, Args)]
-pub struct PrefixArgs {
-    /// iceoryx2 prefix of the pipeline.
-    #[arg(long, default_value = "srs_", env = "SRS_PREFIX", value_parser = srs_runtime::parse_prefix)]
-    pub prefix: String,
-}
 
 /// Calls `$body` with `M` bound to the payload type of `$topic`.
 macro_rules! with_type {
@@ -73,7 +55,7 @@ macro_rules! with_type {
 }
 
 mod echo;
-pub use echo::{echo, hz};
+pub use echo::{Rate, Seen, echo, hz, to_text};
 
 struct NodeCount {
     alive: usize,
@@ -111,8 +93,31 @@ pub fn cli_node(prefix: &str) -> Result<(Config, Node<ipc::Service>)> {
     Ok((cfg, node))
 }
 
-pub fn topics(live: &PrefixArgs) -> Result<()> {
-    let (cfg, node) = cli_node(&live.prefix)?;
+/// One service of a prefix, as `srs topics` lists it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TopicRow {
+    pub name: String,
+    /// The messaging pattern's name (`PublishSubscribe`, `Event`, ...).
+    pub pattern: String,
+    /// Payload type name and size, `-` for other patterns than publish-subscribe.
+    pub ty: String,
+    pub size: String,
+    /// Of an SRS topic: its publishers, subscribers and bridge ports.
+    pub ports: Option<Ports>,
+    pub nodes: usize,
+}
+
+/// The ports of a topic; the bridge's among them, said (`in from ...`, `out as ...`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Ports {
+    pub publishers: usize,
+    pub subscribers: usize,
+    pub bridged: String,
+}
+
+/// The services of `prefix`, sorted by name, after checking that something runs there.
+pub fn topics(prefix: &str) -> Result<Vec<TopicRow>> {
+    let (cfg, node) = cli_node(prefix)?;
     let mut rows = Vec::new();
     ipc::Service::list(&cfg, |d| {
         let name = d.static_details.name().as_str().to_owned();
@@ -133,35 +138,31 @@ pub fn topics(live: &PrefixArgs) -> Result<()> {
     })
     .map_err(|e| anyhow!("listing services: {e:?}"))?;
     rows.sort();
-    println!(
-        "{:<28} {:<17} {:<22} {:>6} {:>5} {:>5} {:>5}  BRIDGED",
-        "SERVICE", "PATTERN", "TYPE", "BYTES", "PUBS", "SUBS", "NODES"
-    );
-    for (name, pattern, ty, size, nodes) in rows {
-        let counts = TopicName::parse(&name, 0).ok().and_then(|t| {
-            if !pattern.starts_with("PublishSubscribe") {
-                return None;
-            }
-            with_type!(t.topic, M => port_counts::<M>(&node, t.snake))
-        });
-        let (pubs, subs, bridged) = counts
-            .map_or(("-".into(), "-".into(), String::new()), |(p, s, b)| {
-                (p.to_string(), s.to_string(), b)
+    Ok(rows
+        .into_iter()
+        .map(|(name, pattern, ty, size, nodes)| {
+            let ports = TopicName::parse(&name, 0).ok().and_then(|t| {
+                if !pattern.starts_with("PublishSubscribe") {
+                    return None;
+                }
+                with_type!(t.topic, M => port_counts::<M>(&node, t.snake))
             });
-        let pattern = pattern.split('(').next().unwrap_or("").to_owned();
-        println!(
-            "{name:<28} {pattern:<17} {ty:<22} {size:>6} {pubs:>5} {subs:>5} {nodes:>5}  {bridged}"
-        );
-    }
-    Ok(())
+            let pattern = pattern.split('(').next().unwrap_or("").to_owned();
+            TopicRow {
+                name,
+                pattern,
+                ty,
+                size,
+                ports,
+                nodes,
+            }
+        })
+        .collect())
 }
 
 /// Publisher and subscriber counts, and the bridge's ports among them: srs-bridge names its
 /// publishers `bridge:in:<remote station>` and its subscribers `bridge:out:<own station>`.
-fn port_counts<M: Message>(
-    node: &Node<ipc::Service>,
-    snake: u16,
-) -> Option<(usize, usize, String)> {
+fn port_counts<M: Message>(node: &Node<ipc::Service>, snake: u16) -> Option<Ports> {
     let s = open_pubsub::<M>(node, snake).ok()?;
     let d = s.dynamic_config();
     let mut bridged = Vec::new();
@@ -179,15 +180,25 @@ fn port_counts<M: Message>(
     });
     bridged.dedup();
     // Our own node does not hold ports here, so the counts are the pipeline's.
-    Some((
-        d.number_of_publishers(),
-        d.number_of_subscribers(),
-        bridged.join(", "),
-    ))
+    Some(Ports {
+        publishers: d.number_of_publishers(),
+        subscribers: d.number_of_subscribers(),
+        bridged: bridged.join(", "),
+    })
 }
 
-pub fn nodes(live: &PrefixArgs) -> Result<()> {
-    let cfg = iox_config(&live.prefix)?;
+/// One iceoryx2 node of a prefix: name, pid, state, executable (`?` where it cannot be read).
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct NodeRow {
+    pub name: String,
+    pub pid: String,
+    pub state: &'static str,
+    pub exe: String,
+}
+
+/// The nodes of `prefix`, sorted by name; an error when there are none.
+pub fn nodes(prefix: &str) -> Result<Vec<NodeRow>> {
+    let cfg = iox_config(prefix)?;
     let mut rows = Vec::new();
     Node::<ipc::Service>::list(&cfg, |s| {
         let (state, details) = match &s {
@@ -203,37 +214,30 @@ pub fn nodes(live: &PrefixArgs) -> Result<()> {
                 d.executable().to_string(),
             )
         });
-        rows.push((name, pid, state, exe));
+        rows.push(NodeRow {
+            name,
+            pid,
+            state,
+            exe,
+        });
         CallbackProgression::Continue
     })
     .map_err(|e| anyhow!("listing nodes: {e:?}"))?;
     if rows.is_empty() {
         bail!(
             "no iceoryx2 nodes in prefix {:?} (start a pipeline with `srs up`, or pass the --prefix it runs under)",
-            live.prefix
+            prefix
         );
     }
     rows.sort();
-    println!("{:<28} {:>8} {:<8} EXECUTABLE", "NODE", "PID", "STATE");
-    for (name, pid, state, exe) in rows {
-        println!("{name:<28} {pid:>8} {state:<8} {exe}");
-    }
-    Ok(())
+    Ok(rows)
 }
 
-/// A fault for the firmware-in-the-loop robot (`srs-sim --fil-link`).
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum FilFault {
-    /// Pull the robot's serial cable out, or plug it back in if it is out.
-    Cut,
-    /// A burst of line noise both ways (its size is the robot's --fil-noise-bytes).
-    Noise,
-}
-
-/// Sends the fault's signal to the robot of `live.snake`, found by its node name.
-pub fn fil(live: &LiveArgs, fault: FilFault) -> Result<()> {
-    let cfg = iox_config(&live.prefix)?;
-    let wanted = format!("robot.fil.{}", live.snake);
+/// Sends `signal` to the firmware-in-the-loop robot (`srs-sim --fil-link`) of `snake`, found by
+/// its node name; its pid.
+pub fn signal_fil_robot(prefix: &str, snake: u16, signal: libc::c_int) -> Result<libc::pid_t> {
+    let cfg = iox_config(prefix)?;
+    let wanted = format!("robot.fil.{snake}");
     let mut pid = None;
     Node::<ipc::Service>::list(&cfg, |s| {
         if let NodeState::Alive(v) = &s
@@ -249,12 +253,8 @@ pub fn fil(live: &LiveArgs, fault: FilFault) -> Result<()> {
         bail!(
             "no firmware-in-the-loop robot (node {wanted:?}) alive in prefix {:?}; start one with \
              `srs up deploy/pipelines/radio-fil.toml`",
-            live.prefix
+            prefix
         );
-    };
-    let signal = match fault {
-        FilFault::Cut => libc::SIGUSR1,
-        FilFault::Noise => libc::SIGUSR2,
     };
     // SAFETY: kill(2) with a pid read from a live node of this prefix.
     if unsafe { libc::kill(pid as libc::pid_t, signal) } != 0 {
@@ -263,6 +263,5 @@ pub fn fil(live: &LiveArgs, fault: FilFault) -> Result<()> {
             std::io::Error::last_os_error()
         );
     }
-    println!("{fault:?} sent to the robot, pid {pid}; its log tells what it did");
-    Ok(())
+    Ok(pid)
 }

@@ -1,6 +1,6 @@
-//! `srs echo` and `srs hz`: the messages of one topic, decoded or timed.
+//! The messages of one topic, decoded (`echo`) or timed (`hz`).
 
-use super::{LiveArgs, cli_node};
+use super::cli_node;
 use anyhow::{Result, bail};
 use iceoryx2::prelude::*;
 use serde_json::Value;
@@ -8,8 +8,15 @@ use srs_runtime::msgs::*;
 use srs_runtime::{Sub, now_ns};
 use std::time::{Duration, Instant};
 
-/// Flattens a JSON value into `key=value` pairs for the text form of `srs echo`.
-fn to_text(v: &Value, prefix: &str, out: &mut Vec<String>) {
+/// The text form of a message for `srs echo`: its JSON flattened into `key=value` pairs, floats
+/// with four decimals, separated by spaces.
+pub fn to_text(v: &Value) -> String {
+    let mut parts = Vec::new();
+    flatten(v, "", &mut parts);
+    parts.join(" ")
+}
+
+fn flatten(v: &Value, prefix: &str, out: &mut Vec<String>) {
     match v {
         Value::Object(m) => {
             for (k, x) in m {
@@ -18,12 +25,12 @@ fn to_text(v: &Value, prefix: &str, out: &mut Vec<String>) {
                 } else {
                     format!("{prefix}.{k}")
                 };
-                to_text(x, &key, out);
+                flatten(x, &key, out);
             }
         }
         Value::Array(a) if a.iter().any(|x| x.is_object()) => {
             for (i, x) in a.iter().enumerate() {
-                to_text(x, &format!("{prefix}[{i}]"), out);
+                flatten(x, &format!("{prefix}[{i}]"), out);
             }
         }
         Value::Array(a) => {
@@ -52,24 +59,34 @@ fn stop_requested(node: &Node<ipc::Service>, every: Duration) -> bool {
     node.wait(every).is_err()
 }
 
+/// What [`echo`] saw: a message (as JSON), or that none came in the first 2 s.
+pub enum Seen<'a> {
+    Message(&'a Value),
+    /// Nothing yet on this service; said once.
+    Quiet(&'a str),
+}
+
+/// Calls `on` with each message of `topic` (snake `snake` when the name has none) in `prefix`,
+/// until `count` messages, `timeout` seconds (an error if none came) or Ctrl-C.
 pub fn echo(
-    live: &LiveArgs,
+    prefix: &str,
     topic: &str,
-    json: bool,
+    snake: u16,
     count: Option<u64>,
     timeout: Option<f64>,
+    on: &mut dyn FnMut(Seen),
 ) -> Result<()> {
-    let t = TopicName::parse(topic, live.snake)?;
-    let (_cfg, node) = cli_node(&live.prefix)?;
-    with_type!(t.topic, M => echo_typed::<M>(&node, t, json, count, timeout))
+    let t = TopicName::parse(topic, snake)?;
+    let (_cfg, node) = cli_node(prefix)?;
+    with_type!(t.topic, M => echo_typed::<M>(&node, t, count, timeout, on))
 }
 
 fn echo_typed<M: Message>(
     node: &Node<ipc::Service>,
     t: TopicName,
-    json: bool,
     count: Option<u64>,
     timeout: Option<f64>,
+    on: &mut dyn FnMut(Seen),
 ) -> Result<()> {
     let mut sub = Sub::<M>::open(node, t.snake)?;
     let deadline = timeout.map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
@@ -78,24 +95,14 @@ fn echo_typed<M: Message>(
     let started = Instant::now();
     loop {
         while let Some(m) = sub.recv()? {
-            let v = m.to_json();
-            if json {
-                println!("{v}");
-            } else {
-                let mut parts = Vec::new();
-                to_text(&v, "", &mut parts);
-                println!("{}", parts.join(" "));
-            }
+            on(Seen::Message(&m.to_json()));
             printed += 1;
             if count.is_some_and(|c| printed >= c) {
                 return Ok(());
             }
         }
         if !hinted && printed == 0 && started.elapsed() > Duration::from_secs(2) {
-            eprintln!(
-                "no messages on {} yet; waiting (is anything publishing it? see `srs topics`)",
-                t.service_name()
-            );
+            on(Seen::Quiet(&t.service_name()));
             hinted = true;
         }
         if deadline.is_some_and(|d| Instant::now() >= d) {
@@ -110,19 +117,30 @@ fn echo_typed<M: Message>(
     }
 }
 
-pub fn hz(live: &LiveArgs, topic: &str, duration: Option<f64>, json: bool) -> Result<()> {
-    let t = TopicName::parse(topic, live.snake)?;
-    let (_cfg, node) = cli_node(&live.prefix)?;
-    with_type!(t.topic, M => hz_typed::<M>(&node, t, duration, json))
+/// Times the messages of `topic` in `prefix` for `duration` seconds (or until Ctrl-C): calls
+/// `each_second` (if any) with the last second's [`Rate::summary`], returns the whole run's.
+pub fn hz(
+    prefix: &str,
+    topic: &str,
+    snake: u16,
+    duration: Option<f64>,
+    mut each_second: Option<&mut dyn FnMut(&Value)>,
+) -> Result<Value> {
+    let t = TopicName::parse(topic, snake)?;
+    let (_cfg, node) = cli_node(prefix)?;
+    with_type!(t.topic, M => hz_typed::<M>(&node, t, duration, &mut each_second))
 }
 
-#[derive(Default)]
-struct Rate {
-    arrivals: Vec<u64>,
+/// Arrival times (ns) of messages, and their rate and interval statistics.
+#[derive(Debug, Default, Clone)]
+pub struct Rate {
+    pub arrivals: Vec<u64>,
 }
 
 impl Rate {
-    fn summary(&self, stats: srs_runtime::SubStats, name: &str) -> Value {
+    /// The JSON `srs hz --json` prints: count, rate, mean interval, jitter (sd), min and max
+    /// interval, and the subscriber's sequence accounting.
+    pub fn summary(&self, stats: srs_runtime::SubStats, name: &str) -> Value {
         let n = self.arrivals.len();
         let gaps: Vec<f64> = self
             .arrivals
@@ -155,8 +173,8 @@ fn hz_typed<M: Message>(
     node: &Node<ipc::Service>,
     t: TopicName,
     duration: Option<f64>,
-    json: bool,
-) -> Result<()> {
+    each_second: &mut Option<&mut dyn FnMut(&Value)>,
+) -> Result<Value> {
     let mut sub = Sub::<M>::open(node, t.snake)?;
     let name = t.service_name();
     let started = Instant::now();
@@ -171,16 +189,10 @@ fn hz_typed<M: Message>(
             total.arrivals.push(now);
         }
         let now = Instant::now();
-        if now >= next_print && !json {
-            let s = window.summary(sub.stats(), &name);
-            println!(
-                "{name}: {:.2} Hz  jitter {:.3} ms  interval min {:.3} / max {:.3} ms  lost {} (total)",
-                s["rate_hz"].as_f64().unwrap_or(0.0),
-                s["jitter_ms"].as_f64().unwrap_or(0.0),
-                s["min_interval_ms"].as_f64().unwrap_or(0.0),
-                s["max_interval_ms"].as_f64().unwrap_or(0.0),
-                s["lost"]
-            );
+        if now >= next_print
+            && let Some(f) = each_second
+        {
+            f(&window.summary(sub.stats(), &name));
             window = Rate::default();
             next_print = now + Duration::from_secs(1);
         }
@@ -188,19 +200,67 @@ fn hz_typed<M: Message>(
             break;
         }
     }
-    let s = total.summary(sub.stats(), &name);
-    if json {
-        println!("{s}");
-    } else {
-        println!(
-            "summary {name}: {} messages, {:.2} Hz, jitter {:.3} ms, lost {}, duplicated {}, out of order {}",
-            s["messages"],
-            s["rate_hz"].as_f64().unwrap_or(0.0),
-            s["jitter_ms"].as_f64().unwrap_or(0.0),
-            s["lost"],
-            s["duplicated"],
-            s["out_of_order"]
+    Ok(total.summary(sub.stats(), &name))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn text_flattens_objects_and_arrays_with_four_decimals() {
+        let v = serde_json::json!({
+            "header": {"seq": 3, "stamp_ns": 7},
+            "angle": [0.5, -1.25],
+            "markers": [{"x": 1.0}, {"x": 2.5}],
+            "name": "a",
+            "nested": [[1, 2], [3]],
+        });
+        assert_eq!(
+            to_text(&v),
+            "angle=[0.5000,-1.2500] header.seq=3 header.stamp_ns=7 markers[0].x=1.0000 \
+             markers[1].x=2.5000 name=\"a\" nested=[[1,2],[3]]"
         );
     }
-    Ok(())
+
+    fn stats() -> srs_runtime::SubStats {
+        srs_runtime::SubStats {
+            received: 4,
+            lost: 1,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn rate_of_arrivals_10_10_20_ms_apart() {
+        let r = Rate {
+            arrivals: vec![0, 10_000_000, 20_000_000, 40_000_000],
+        };
+        let s = r.summary(stats(), "srs_0_state");
+        let f = |k: &str| s[k].as_f64().unwrap();
+        assert_eq!(s["topic"], "srs_0_state");
+        assert_eq!(s["messages"], 4);
+        assert!((f("mean_interval_ms") - 40.0 / 3.0).abs() < 1e-9);
+        assert!((f("rate_hz") - 75.0).abs() < 1e-9);
+        assert!((f("min_interval_ms") - 10.0).abs() < 1e-9);
+        assert!((f("max_interval_ms") - 20.0).abs() < 1e-9);
+        let sd =
+            ((2.0 * (10.0f64 - 40.0 / 3.0).powi(2) + (20.0f64 - 40.0 / 3.0).powi(2)) / 3.0).sqrt();
+        assert!((f("jitter_ms") - sd).abs() < 1e-9);
+        assert_eq!(
+            (s["received"].as_u64(), s["lost"].as_u64()),
+            (Some(4), Some(1))
+        );
+    }
+
+    #[test]
+    fn fewer_than_two_arrivals_have_no_rate() {
+        for arrivals in [vec![], vec![5]] {
+            let n = arrivals.len();
+            let s = Rate { arrivals }.summary(stats(), "t");
+            assert_eq!(s["messages"], n);
+            assert_eq!(s["rate_hz"].as_f64(), Some(0.0));
+            assert_eq!(s["jitter_ms"].as_f64(), Some(0.0));
+        }
+    }
 }
