@@ -3,6 +3,7 @@
 //! parsing arguments or printing. The CLI parses, calls, prints and plots.
 
 pub mod chaos;
+pub mod control;
 pub mod live;
 pub mod loadtest;
 pub mod navigate;

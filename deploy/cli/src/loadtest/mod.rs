@@ -189,11 +189,8 @@ impl Host for Cli {
         crate::outfile::write(path, text)
     }
     fn ps(&self, prefix: &str) -> Option<String> {
-        let live = crate::live::LiveArgs {
-            prefix: prefix.to_owned(),
-            snake: 0,
-        };
-        crate::control_cmd::call(&live, srs_msgs::ControlOp::Ps, "", "").ok()
+        let (service, ps) = (srs_msgs::CONTROL_SERVICE, srs_msgs::ControlOp::Ps);
+        srs_harness::control::call(prefix, service, ps, "", "").ok()
     }
 }
 
