@@ -7,8 +7,8 @@
 use std::path::Path;
 use std::process::Command;
 
-/// Every role library, and the in-process closed loops.
-const LIBRARIES: [&str; 10] = [
+/// Every role library, the in-process closed loops, and the figures.
+const LIBRARIES: [&str; 11] = [
     "srs-sim",
     "srs-sensing",
     "srs-controller",
@@ -19,6 +19,7 @@ const LIBRARIES: [&str; 10] = [
     "srs-bridge",
     "srs-loadgen",
     "srs-studies",
+    "srs-plots",
 ];
 
 /// Crates a library must not reach (exact names: `iceoryx2-bb-*` is not `iceoryx2`).

@@ -42,6 +42,21 @@ pub fn run(a: &GraphArgs) -> Result<()> {
             return Err(crate::outcome::Outcome::usage("--format svg needs --out FILE.svg").into());
         };
         let layout = p.graph_layout().map_err(label)?;
+        let layout = srs_plots::graph::Layout {
+            nodes: (layout.nodes.into_iter())
+                .map(|n| srs_plots::graph::Placed {
+                    name: n.name,
+                    implementation: n.implementation,
+                    layer: n.layer,
+                    row: n.row,
+                })
+                .collect(),
+            edges: (layout.edges.into_iter())
+                .map(|(a, topic, b, history)| (a, topic.to_string(), b, history))
+                .collect(),
+            layers: layout.layers,
+            rows: layout.rows,
+        };
         crate::outfile::write_svg(out, srs_plots::graph::svg(&layout, &p.name))
             .with_context(|| format!("drawing the graph of pipeline {:?}", p.name))?;
         println!(

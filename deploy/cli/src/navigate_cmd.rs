@@ -233,7 +233,8 @@ pub fn run_with(a: &NavArgs, extra: &mut dyn Observer) -> Result<Summary> {
     put("steering.csv", files::steering_csv(&rec.steering));
     put("body.csv", files::body_csv(tracked.iter().copied()));
     put("commands.csv", files::commands_csv(&rec.commands));
-    let pictures = srs_plots::navigate::pictures(&sc, path, &scored, &rec.states, &tracked)?;
+    let (boxes, reached) = (&scored.boxes, scored.summary.reached);
+    let pictures = srs_plots::navigate::pictures(&sc, path, boxes, reached, &rec.states, &tracked)?;
     for (name, svg) in pictures {
         if let Err(e) = crate::outfile::write_svg(&out.join(name), svg) {
             failed.push(format!("{e:#}"));

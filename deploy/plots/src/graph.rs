@@ -1,9 +1,29 @@
-//! A pipeline's graph drawn in layers by start order, from the supervisor's [`Layout`].
+//! A pipeline's graph drawn in layers by start order (the layout is the supervisor's
+//! `Pipeline::graph_layout`, handed over as plain data).
 
 use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
-use srs_supervisor::Layout;
+
+/// A placed box: a role (or the producer outside the pipeline) in its layer and row.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Placed {
+    pub name: String,
+    /// The implementation, for a role.
+    pub implementation: Option<String>,
+    pub layer: usize,
+    pub row: usize,
+}
+
+/// Boxes and edges to draw.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Layout {
+    pub nodes: Vec<Placed>,
+    /// `(from node, topic, to node, history)`, node indices into `nodes`.
+    pub edges: Vec<(usize, String, usize, bool)>,
+    pub layers: usize,
+    pub rows: usize,
+}
 
 const BOX: (i32, i32) = (150, 44);
 const GAP: (i32, i32) = (130, 46);
@@ -32,7 +52,8 @@ pub fn svg(l: &Layout, name: &str) -> Result<String> {
             font.clone(),
         ))
         .map_err(e)?;
-        for (k, &(from, topic, to, history)) in l.edges.iter().enumerate() {
+        for (k, (from, topic, to, history)) in l.edges.iter().enumerate() {
+            let (from, to, history) = (*from, *to, *history);
             let (a, b) = (&l.nodes[from], &l.nodes[to]);
             let (ax, ay) = centre(a.layer, a.row);
             let (bx, by) = centre(b.layer, b.row);
@@ -69,7 +90,7 @@ pub fn svg(l: &Layout, name: &str) -> Result<String> {
                 .clone()
                 .color(&colour)
                 .pos(Pos::new(HPos::Center, VPos::Bottom));
-            area.draw(&Text::new(topic.to_string(), mid, style))
+            area.draw(&Text::new(topic.clone(), mid, style))
                 .map_err(e)?;
         }
         for n in &l.nodes {
@@ -104,24 +125,45 @@ pub fn svg(l: &Layout, name: &str) -> Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use srs_supervisor::Pipeline;
+
+    fn placed(name: &str, implementation: Option<&str>, layer: usize) -> Placed {
+        Placed {
+            name: name.into(),
+            implementation: implementation.map(Into::into),
+            layer,
+            row: 0,
+        }
+    }
 
     #[test]
-    fn draws_every_shipped_pipeline() {
-        let pipelines = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../pipelines");
-        for name in [
-            "navigate.toml",
-            "loadtest-station.toml",
-            "fleet-monitor.toml",
+    fn draws_boxes_and_topics_forward_and_back() {
+        let l = Layout {
+            nodes: vec![
+                placed("link", Some("sim"), 0),
+                placed("sensing", Some("sensing"), 1),
+                placed("external", None, 2),
+            ],
+            edges: vec![
+                (0, "telemetry".into(), 1, false),
+                (1, "command".into(), 0, true),
+                (2, "steering".into(), 1, false),
+            ],
+            layers: 3,
+            rows: 1,
+        };
+        let text = svg(&l, "sim").unwrap();
+        assert!(text.starts_with("<svg"));
+        for label in [
+            "pipeline sim",
+            "\nlink\n",
+            "\nsim\n",
+            "\nsensing\n",
+            "tool or bridge",
+            "\ntelemetry\n",
+            "\ncommand\n",
+            "\nsteering\n",
         ] {
-            let p = Pipeline::load(&pipelines.join(name)).unwrap();
-            let svg = svg(&p.graph_layout().unwrap(), &p.name).unwrap();
-            assert!(
-                svg.starts_with("<svg")
-                    && svg.contains(&format!("pipeline {}", p.name))
-                    && svg.contains("controller") == (name != "fleet-monitor.toml"),
-                "{name}"
-            );
+            assert!(text.contains(label), "{label}");
         }
     }
 }

@@ -1,11 +1,30 @@
-//! `latency.svg`: the engine's charts ([`srs_harness::loadtest::charts`]) drawn, in a grid.
+//! `latency.svg`: the load test's charts (computed by `srs_harness::loadtest::charts`) drawn,
+//! in a grid.
 
 use crate::panel::PALETTE;
 use anyhow::{Result, anyhow};
 use plotters::prelude::*;
-use srs_harness::loadtest::Report;
-use srs_harness::loadtest::charts::{Chart, charts};
-use srs_harness::loadtest::goals::us;
+
+/// One series of a chart.
+#[derive(Debug, Clone)]
+pub struct Line {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+    pub dashed: bool,
+}
+
+/// One chart of `latency.svg`: log-log, latency in µs against `x_label`.
+#[derive(Debug, Clone)]
+pub struct Chart {
+    pub title: String,
+    pub x_label: String,
+    pub lines: Vec<Line>,
+    /// A horizontal marker line (the latency budget), µs, and its legend.
+    pub hline: Option<f64>,
+    pub hline_label: String,
+    /// x is a quantile drawn as 1/(1−q) ("nines").
+    pub nines: bool,
+}
 
 /// Where the data is not: latency rises to the right in every chart here.
 fn legend_at(c: &Chart) -> SeriesLabelPosition {
@@ -82,7 +101,7 @@ where
                 RGBColor(227, 119, 194).stroke_width(2),
             ))
             .map_err(|e| err(&e))?
-            .label(format!("budget {} µs", us(h)))
+            .label(&c.hline_label)
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RGBColor(227, 119, 194)));
     }
     for (k, l) in c.lines.iter().enumerate() {
@@ -121,36 +140,65 @@ where
     Ok(())
 }
 
-/// `latency.svg` of a load-test report: its charts in a grid of two columns.
-pub fn svg(r: &Report) -> Result<String> {
-    let charts = charts(r);
+/// `latency.svg`: `charts` in a grid of two columns (one for a single chart).
+pub fn svg(charts: &[Chart]) -> Result<String> {
     let n = charts.len().max(1);
     let cols = if n == 1 { 1 } else { 2 };
     let rows = n.div_ceil(cols);
     let size = (700 * cols as u32, 450 * rows as u32);
     // A closure, not `draw` itself: `svg_grid` needs it for every backend lifetime.
     #[allow(clippy::redundant_closure)]
-    crate::svg_grid(size, rows, cols, &charts, |a, c| draw(a, c))
+    crate::svg_grid(size, rows, cols, charts, |a, c| draw(a, c))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use srs_harness::loadtest::fixtures::report;
+
+    fn line(name: &str, dashed: bool) -> Line {
+        Line {
+            name: name.into(),
+            points: vec![(1.0, 20.0), (2.0, 30.0), (4.0, 80.0)],
+            dashed,
+        }
+    }
 
     #[test]
-    fn every_figure_is_drawn() {
-        let series = report(&[(1, 64), (1, 4096), (1, 1 << 20)], false);
-        let sweep = report(&[(1, 224), (2, 224), (2, 224), (2, 224), (4, 224)], true);
-        let single = report(&[(1, 224)], false);
-        for (name, r) in [("series", &series), ("sweep", &sweep), ("single", &single)] {
-            let text = svg(r).unwrap();
-            assert!(
-                text.starts_with("<svg")
-                    && text.contains("end to end")
-                    && text.contains("latency, µs"),
-                "{name}"
-            );
+    fn draws_a_sweep_with_its_budget_and_a_spectrum() {
+        let charts = [
+            Chart {
+                title: "end to end".into(),
+                x_label: "snakes".into(),
+                lines: vec![line("p50", false), line("p99 raw", true)],
+                hline: Some(5_000.0),
+                hline_label: "budget 5000 µs".into(),
+                nines: false,
+            },
+            Chart {
+                title: "spectrum".into(),
+                x_label: "quantile".into(),
+                lines: vec![line("step 1", false)],
+                hline: None,
+                hline_label: String::new(),
+                nines: true,
+            },
+        ];
+        let text = svg(&charts).unwrap();
+        assert!(text.starts_with("<svg"));
+        for label in [
+            "end to end",
+            "spectrum",
+            "snakes",
+            "quantile",
+            "latency, µs",
+            "\np50\n",
+            "\np99 raw\n",
+            "\nstep 1\n",
+            "budget 5000 µs",
+            "p50",
+        ] {
+            assert!(text.contains(label), "{label}");
         }
+        assert!(svg(&[]).unwrap().starts_with("<svg"));
     }
 }

@@ -3,16 +3,18 @@
 
 use crate::{Panel, Series, angles_panel, svg};
 use anyhow::{Result, bail};
-use srs_harness::navigate::{Scored, secs};
 use srs_msgs::{MocapFrame, Path, SnakeState};
+use srs_planner::geometry::Footprint;
 use srs_scenario::Scenario;
 
 /// `navigate.svg` (arena, obstacles, boxes, plan, body outlines every 2 s, centroid track) and
-/// `angles.svg`: each file name with its SVG, or why it could not be drawn.
+/// `angles.svg`: each file name with its SVG, or why it could not be drawn. `boxes` are the
+/// planned boxes, `reached` whether the run reached the goal.
 pub fn pictures(
     sc: &Scenario,
     path: &Path,
-    scored: &Scored,
+    boxes: &[Footprint],
+    reached: bool,
     states: &[SnakeState],
     mocap: &[&MocapFrame],
 ) -> Result<[(&'static str, Result<String>); 2]> {
@@ -33,7 +35,7 @@ pub fn pictures(
         )
         .with_color((0, 0, 0)),
     ];
-    for (k, b) in scored.boxes.iter().enumerate() {
+    for (k, b) in boxes.iter().enumerate() {
         let mut o: Vec<(f64, f64)> = b.outline(12).iter().map(|p| (p[0], p[1])).collect();
         if let Some(f) = o.first().copied() {
             o.push(f);
@@ -87,7 +89,7 @@ pub fn pictures(
         title: format!(
             "{}: plan, boxes and the snake (reached: {})",
             sc.name,
-            if scored.summary.reached { "yes" } else { "no" }
+            if reached { "yes" } else { "no" }
         ),
         x_label: "x (m)".into(),
         y_label: "y (m)".into(),
@@ -106,4 +108,9 @@ pub fn pictures(
         ("navigate.svg", svg((1000, 800), 1, 1, &[plan_panel])),
         ("angles.svg", svg((1200, 400), 1, 1, &[angle_panel])),
     ])
+}
+
+/// Header stamps are ns; the pictures' time axis is s.
+fn secs(ns: u64) -> f64 {
+    ns as f64 * 1e-9
 }

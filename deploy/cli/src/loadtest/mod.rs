@@ -245,7 +245,8 @@ pub fn run(a: &LoadArgs) -> Result<()> {
     let json = out.join("report.json");
     crate::outfile::write(&json, serde_json::to_string_pretty(&report)?)?;
     let svg = out.join("latency.svg");
-    crate::outfile::write_svg(&svg, srs_plots::latency::svg(&report))?;
+    let charts = srs_harness::loadtest::charts::charts(&report);
+    crate::outfile::write_svg(&svg, srs_plots::latency::svg(&charts))?;
     println!("\nwrote {} and {}", json.display(), svg.display());
     if report.interrupted {
         return Err(Outcome::interrupted(

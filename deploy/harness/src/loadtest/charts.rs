@@ -5,24 +5,7 @@
 use super::report::{Report, Spec, StepResult, bytes};
 use srs_loadgen::Percentiles;
 
-/// One series of a chart.
-#[derive(Debug, Clone)]
-pub struct Line {
-    pub name: String,
-    pub points: Vec<(f64, f64)>,
-    pub dashed: bool,
-}
-
-/// One chart of `latency.svg`: log-log, latency in µs against `x_label`.
-#[derive(Debug, Clone)]
-pub struct Chart {
-    pub title: String,
-    pub x_label: String,
-    pub lines: Vec<Line>,
-    pub hline: Option<f64>,
-    /// x is a quantile drawn as 1/(1−q) ("nines").
-    pub nines: bool,
-}
+pub use srs_plots::latency::{Chart, Line};
 
 /// Latency percentiles against load: against snakes for a sweep, against payload size for a
 /// payload series, else the percentile spectrum of each step.
@@ -66,6 +49,7 @@ pub fn charts(r: &Report) -> Vec<Chart> {
                     x_label: "percentile".into(),
                     lines,
                     hline: None,
+                    hline_label: String::new(),
                     nines: true,
                 })
             })
@@ -173,6 +157,7 @@ pub fn charts(r: &Report) -> Vec<Chart> {
                     }),
                 ]);
             }
+            let budget = r.settings.budget_p99_ms * 1000.0;
             Chart {
                 title: key,
                 x_label: if by_snakes {
@@ -181,7 +166,8 @@ pub fn charts(r: &Report) -> Vec<Chart> {
                     "payload, bytes".into()
                 },
                 lines,
-                hline: by_snakes.then_some(r.settings.budget_p99_ms * 1000.0),
+                hline: by_snakes.then_some(budget),
+                hline_label: format!("budget {} µs", super::goals::us(budget)),
                 nines: false,
             }
         })
@@ -211,5 +197,21 @@ mod tests {
         let single = report(&[(1, 224)], false);
         let c = charts(&single);
         assert!(c[0].nines && c[0].lines.iter().all(|l| !l.points.is_empty()));
+    }
+
+    #[test]
+    fn every_figure_is_drawn() {
+        let series = report(&[(1, 64), (1, 4096), (1, 1 << 20)], false);
+        let sweep = report(&[(1, 224), (2, 224), (2, 224), (2, 224), (4, 224)], true);
+        let single = report(&[(1, 224)], false);
+        for (name, r) in [("series", &series), ("sweep", &sweep), ("single", &single)] {
+            let text = srs_plots::latency::svg(&charts(r)).unwrap();
+            assert!(
+                text.starts_with("<svg") && text.contains("end to end"),
+                "{name}"
+            );
+        }
+        let text = srs_plots::latency::svg(&charts(&sweep)).unwrap();
+        assert!(text.contains("budget 5000 µs"));
     }
 }
