@@ -114,3 +114,66 @@ pub fn pictures(
 fn secs(ns: u64) -> f64 {
     ns as f64 * 1e-9
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use srs_msgs::{PathNode, Pose};
+
+    fn fig10a() -> Scenario {
+        Scenario::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../scenarios/fig10a.toml"
+        )))
+        .unwrap()
+    }
+
+    #[test]
+    fn draws_the_plan_the_body_and_the_angles() {
+        let nodes: Vec<PathNode> = (0..=2)
+            .map(|i| PathNode {
+                pose: Pose::new(0.5 + i as f64, 0.6, 0.0),
+                t: 5.0 * i as f64,
+                alpha: 0.0,
+                w_left: 0.1,
+                w_right: 0.1,
+            })
+            .collect();
+        let path = Path::new(0, 1, &nodes).unwrap();
+        let frames: Vec<MocapFrame> = (0..5)
+            .map(|k| {
+                let x = 0.5 + 0.2 * k as f64;
+                let mut m = MocapFrame::new(0, &[[x, 0.6], [x + 0.1, 0.6]]).unwrap();
+                m.header.stamp_ns = k * 1_000_000_000;
+                m
+            })
+            .collect();
+        let mocap: Vec<&MocapFrame> = frames.iter().collect();
+        let states: Vec<SnakeState> = (0..5)
+            .map(|k| {
+                let mut s = SnakeState::new(0, 4).unwrap();
+                s.header.stamp_ns = k * 1_000_000_000;
+                s
+            })
+            .collect();
+        let sc = fig10a();
+        let [(plan_name, plan), (angles_name, angles)] =
+            pictures(&sc, &path, &[], true, &states, &mocap).unwrap();
+        assert_eq!((plan_name, angles_name), ("navigate.svg", "angles.svg"));
+        let plan = plan.unwrap();
+        for label in [
+            &format!("{}: plan, boxes and the snake (reached: yes)", sc.name)[..],
+            "x (m)",
+            "y (m)",
+            "\nplanned path\n",
+            "\nbody every 2 s\n",
+            "\ncentroid\n",
+        ] {
+            assert!(plan.contains(label), "{label}");
+        }
+        let angles = angles.unwrap();
+        for label in ["bending angles", "t (s)", "\nmodule 1\n", "\nmodule 4\n"] {
+            assert!(angles.contains(label), "{label}");
+        }
+    }
+}
