@@ -87,35 +87,8 @@ pub fn run(a: &CmdArgs) -> Result<()> {
         return tune(a, &cfg);
     }
 
-    let gains: Vec<String> = cfg
-        .controller
-        .pid
-        .gains
-        .iter()
-        .map(|g| format!("kp {} ki {} kd {}", g.kp, g.ki, g.kd))
-        .collect();
-    println!(
-        "ILC vs PID (paper Fig. A1): scenario {}, {} frequencies, phase delay {:.3} rad, {} seeds ({}..), ILC k = {}",
-        sc.name,
-        cfg.frequencies.len(),
-        cfg.phase_delay,
-        cfg.repeats,
-        cfg.base_seed,
-        cfg.controller.ilc.gain
-    );
-    println!(
-        "PID gains ({}): {}; amplitude: {}",
-        a.pid_config.display(),
-        gains.join(" | "),
-        match cfg.pid_amplitude {
-            PidAmplitude::MatchIlc => "the ILC's for the same snake and frequency".to_string(),
-            PidAmplitude::Config => format!("{} rad", cfg.controller.pid.amplitude),
-        }
-    );
-    println!(
-        "window: skip {} periods, measure {} whole periods (speed: centroid path sampled once per period)",
-        cfg.settle_periods, cfg.measure_periods
-    );
+    let pid_config = a.pid_config.display().to_string();
+    print!("{}", fig_a1::header(&sc.name, &pid_config, &cfg));
 
     let bar = indicatif::ProgressBar::new(run_count(&cfg) as u64);
     bar.set_style(

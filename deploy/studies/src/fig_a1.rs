@@ -2,11 +2,50 @@
 //! the CSV files of `srs study ilc-vs-pid` (and of its `--tune` grid search), pure functions of
 //! the sweep's result.
 
-use crate::sweep::{Stats, SweepResult, TuneConfig, TuneRow};
+use crate::sweep::{PidAmplitude, Stats, SweepConfig, SweepResult, TuneConfig, TuneRow};
 use std::fmt::Write as _;
 
 /// Paper Fig. A1B, mean squared error against the sinusoid, deg²: (f, ILC, PID).
 pub const PAPER_MSE: [(f64, f64, f64); 2] = [(0.1, 108.13, 32.90), (1.0, 24.64, 83.52)];
+
+/// The lines `srs study ilc-vs-pid` opens with: the scenario and sweep, the PID's gains (from
+/// `pid_config`) and amplitude, the measuring window.
+pub fn header(scenario: &str, pid_config: &str, cfg: &SweepConfig) -> String {
+    let mut out = String::new();
+    let gains: Vec<String> = cfg
+        .controller
+        .pid
+        .gains
+        .iter()
+        .map(|g| format!("kp {} ki {} kd {}", g.kp, g.ki, g.kd))
+        .collect();
+    let _ = writeln!(
+        out,
+        "ILC vs PID (paper Fig. A1): scenario {}, {} frequencies, phase delay {:.3} rad, {} seeds ({}..), ILC k = {}",
+        scenario,
+        cfg.frequencies.len(),
+        cfg.phase_delay,
+        cfg.repeats,
+        cfg.base_seed,
+        cfg.controller.ilc.gain
+    );
+    let _ = writeln!(
+        out,
+        "PID gains ({}): {}; amplitude: {}",
+        pid_config,
+        gains.join(" | "),
+        match cfg.pid_amplitude {
+            PidAmplitude::MatchIlc => "the ILC's for the same snake and frequency".to_string(),
+            PidAmplitude::Config => format!("{} rad", cfg.controller.pid.amplitude),
+        }
+    );
+    let _ = writeln!(
+        out,
+        "window: skip {} periods, measure {} whole periods (speed: centroid path sampled once per period)",
+        cfg.settle_periods, cfg.measure_periods
+    );
+    out
+}
 
 fn pm(s: &Stats, prec: usize) -> String {
     format!("{:.prec$} ± {:.prec$}", s.mean, s.sd)
