@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::Command;
 
 /// Every role library, the in-process closed loops, and the figures.
-const LIBRARIES: [&str; 11] = [
+const LIBRARIES: [&str; 12] = [
     "srs-sim",
     "srs-sensing",
     "srs-controller",
@@ -20,6 +20,7 @@ const LIBRARIES: [&str; 11] = [
     "srs-loadgen",
     "srs-studies",
     "srs-plots",
+    "srs-recorder",
 ];
 
 /// Crates a library must not reach (exact names: `iceoryx2-bb-*` is not `iceoryx2`).
