@@ -3,4 +3,36 @@
 //! and at least once a second) and the reader `srs info` uses, which also reads a file cut short.
 //! No IPC: the `srs-recorder` binary is in shell/.
 
+pub mod read;
 pub mod schema;
+pub mod writer;
+
+pub use writer::{ChannelStats, RecordError, Recorder, RecorderOptions};
+
+use srs_msgs::{
+    GaitCommand, Heartbeat, MocapFrame, Path, PlanRequest, SnakeState, Steering, Telemetry, Topic,
+    World, type_name_of,
+};
+
+/// The iceoryx2 type name of a topic's payload, e.g. `srs::Telemetry/v1`.
+pub fn type_name(topic: Topic) -> &'static str {
+    match topic {
+        Topic::Telemetry => type_name_of::<Telemetry>(),
+        Topic::Mocap => type_name_of::<MocapFrame>(),
+        Topic::State => type_name_of::<SnakeState>(),
+        Topic::World => type_name_of::<World>(),
+        Topic::PlanRequest => type_name_of::<PlanRequest>(),
+        Topic::Path => type_name_of::<Path>(),
+        Topic::Steering => type_name_of::<Steering>(),
+        Topic::Command => type_name_of::<GaitCommand>(),
+        Topic::Heartbeat => type_name_of::<Heartbeat>(),
+    }
+}
+
+/// The layout version of a type name (`srs::Telemetry/v1` → `1`).
+pub fn layout_version(type_name: &str) -> String {
+    type_name
+        .rsplit_once("/v")
+        .map(|(_, v)| v.to_owned())
+        .unwrap_or_default()
+}
