@@ -36,3 +36,15 @@ pub fn layout_version(type_name: &str) -> String {
         .map(|(_, v)| v.to_owned())
         .unwrap_or_default()
 }
+
+/// Which publisher of a service a sample came from, as far as its bytes tell: every process
+/// publishes into the one heartbeat service, each numbering its own seq, so there it is the pid;
+/// elsewhere 0 (one publisher per topic and snake; during a swap two interleave, and their seqs
+/// count as resets and gaps).
+pub fn publisher_key(topic: Topic, bytes: &[u8]) -> u64 {
+    const PID: usize = core::mem::offset_of!(Heartbeat, pid);
+    match (topic, bytes.get(PID..PID + 4)) {
+        (Topic::Heartbeat, Some(b)) => u64::from(u32::from_le_bytes(b.try_into().expect("4"))),
+        _ => 0,
+    }
+}

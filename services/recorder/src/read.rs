@@ -132,7 +132,10 @@ pub fn inspect(buf: &[u8]) -> Result<FileInfo, mcap::McapError> {
                     last_log_ns: m.log_time,
                 }
             });
-        ch.stats.account(u64::from(m.sequence));
+        let key = srs_msgs::TopicName::parse(&m.channel.topic, 0).map_or(0, |n| {
+            crate::publisher_key(n.topic, m.data.get(CDR_HEADER.len()..).unwrap_or_default())
+        });
+        ch.stats.account(key, u64::from(m.sequence));
         ch.stats.messages += 1;
         ch.stats.bytes += m.data.len().saturating_sub(CDR_HEADER.len()) as u64;
         ch.first_log_ns = ch.first_log_ns.min(m.log_time);

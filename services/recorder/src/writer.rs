@@ -44,7 +44,8 @@ pub struct ChannelStats {
     pub lost: u64,
     /// Seq going back or repeating: a restarted publisher numbering afresh (not a loss).
     pub resets: u64,
-    last_seq: Option<u64>,
+    /// The last seq per publisher key (see `publisher_key`).
+    last_seq: Vec<(u64, u64)>,
 }
 
 impl ChannelStats {
@@ -55,22 +56,26 @@ impl ChannelStats {
         }
     }
 
-    /// Counts one sequence number.
-    pub fn account(&mut self, seq: u64) {
-        match self.last_seq {
-            Some(last) if seq > last + 1 => {
-                self.gaps += 1;
-                self.lost += seq - last - 1;
-            }
-            Some(last) if seq <= last => self.resets += 1,
-            _ => {}
+    /// Counts one sequence number of the publisher `key`.
+    pub fn account(&mut self, key: u64, seq: u64) {
+        let Some(at) = self.last_seq.iter().position(|&(k, _)| k == key) else {
+            self.last_seq.push((key, seq));
+            return;
+        };
+        let last = self.last_seq[at].1;
+        if seq > last + 1 {
+            self.gaps += 1;
+            self.lost += seq - last - 1;
+        } else if seq <= last {
+            self.resets += 1;
         }
-        self.last_seq = Some(seq);
+        self.last_seq[at].1 = seq;
     }
 }
 
 struct Channel {
     id: u16,
+    topic: Topic,
     size: usize,
     type_name: &'static str,
     stats: ChannelStats,
@@ -173,6 +178,7 @@ impl<W: Write + Seek> Recorder<W> {
             service.to_owned(),
             Channel {
                 id,
+                topic,
                 size: def.cdr_size(),
                 type_name,
                 stats: ChannelStats::new(service.to_owned()),
@@ -202,7 +208,7 @@ impl<W: Write + Seek> Recorder<W> {
                 got: bytes.len(),
             });
         }
-        ch.stats.account(seq);
+        ch.stats.account(crate::publisher_key(ch.topic, bytes), seq);
         ch.stats.messages += 1;
         ch.stats.bytes += bytes.len() as u64;
         self.buf.clear();
