@@ -101,5 +101,34 @@ fn record_the_sim_pipeline_and_survive_a_kill() {
         kept > tel / 4,
         "the killed file keeps {kept} of about {tel} telemetry samples (stopped at {at}: {why})"
     );
+
+    // `srs info` on both: counts, rates and gaps, and where the cut file stops
+    let info_of = |f: &Path| {
+        let out = run(
+            Command::new(bin("srs")).arg("info").arg(f),
+            Duration::from_secs(30),
+        );
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let text = info_of(&clean);
+    assert!(
+        text.contains("complete") && text.contains("(gaps from the recorder)"),
+        "{text}"
+    );
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("srs/0/telemetry "))
+        .expect(&text);
+    assert!(line.contains(&format!(" {tel} ")), "{line}");
+    let text = info_of(&killed);
+    assert!(
+        text.contains("NOT finished") && text.contains(&format!("stopped   at byte {at} ")),
+        "{text}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -12,6 +12,7 @@ mod outcome;
 mod outfile;
 mod pid_study_cmd;
 mod plan_cmd;
+mod record_cmd;
 mod sim_cmd;
 mod study_cmd;
 mod systemd_cmd;
@@ -83,6 +84,10 @@ enum Cmd {
         #[command(flatten)]
         live: live::LiveArgs,
     },
+    /// Record every topic of a prefix (or `--topics`) to an MCAP file until Ctrl-C.
+    Record(record_cmd::RecordArgs),
+    /// What an MCAP recording holds: duration, snakes, per-topic count, rate and gaps.
+    Info(record_cmd::InfoArgs),
     /// Run the simulator open loop and write the centroid path and bending angles (CSV, SVG).
     Sim(sim_cmd::SimArgs),
     /// Navigate a scenario in the simulator as real processes: plan, track, measure, draw.
@@ -230,6 +235,8 @@ fn run(cli: Cli) -> Result<()> {
             implementation,
             live,
         } => control_cmd::act(&live, ControlOp::Swap, &role, &implementation),
+        Cmd::Record(a) => record_cmd::record(&a),
+        Cmd::Info(a) => record_cmd::info(&a),
         Cmd::Sim(a) => sim_cmd::run(&a),
         Cmd::Study(s) => study_cmd::run(&s),
         Cmd::Plan(a) => plan_cmd::run(&a),
