@@ -189,3 +189,26 @@ fn a_file_cut_anywhere_reads_up_to_its_last_closed_chunk() {
     assert!(last > 250, "{last}");
     assert!(inspect(b"not an mcap file").is_err());
 }
+
+#[test]
+fn heartbeats_of_many_processes_are_numbered_per_pid() {
+    let mut r = Recorder::new(Cursor::new(Vec::new())).unwrap();
+    for seq in 1..=20 {
+        for pid in [100, 200, 300] {
+            // pid 300 loses seq 7 and 8
+            if pid == 300 && (7..=8).contains(&seq) {
+                continue;
+            }
+            let mut hb = Heartbeat::zeroed();
+            hb.pid = pid;
+            hb.header.seq = seq;
+            r.record("srs/heartbeat", &bytes_of(&hb), seq * MS, seq * MS, seq)
+                .unwrap();
+        }
+    }
+    let (stats, w) = r.finish().unwrap();
+    assert_eq!((stats[0].gaps, stats[0].lost, stats[0].resets), (1, 2, 0));
+    let info = inspect(&w.into_inner()).unwrap();
+    let s = &info.channels["srs/heartbeat"].stats;
+    assert_eq!((s.messages, s.gaps, s.lost, s.resets), (58, 1, 2, 0));
+}
