@@ -3,9 +3,8 @@
 //! `mcap-ros2-support` (tests/decode.py), and every decoded field must equal the value at that
 //! place in the Rust struct.
 //!
-//! Needs a Python with those packages: `$SRS_PYTHON`, else `target/pyenv/bin/python` of the
-//! workspace (`python3 -m venv target/pyenv && target/pyenv/bin/pip install mcap
-//! mcap-ros2-support zstandard`). Without one the test says so and passes without checking.
+//! Needs a Python with those packages: `$SRS_PYTHON`, else the test makes a virtual environment
+//! under the target directory from `python3` and PyPI (pinned versions, once).
 
 use serde_json::{Value, json};
 use srs_msgs::{
@@ -18,12 +17,63 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::Command;
 
-fn python() -> Option<PathBuf> {
+/// The PyPI packages of the check, pinned so a new release cannot change what it proves.
+const PACKAGES: [&str; 3] = [
+    "mcap==1.6.0",
+    "mcap-ros2-support==0.6.0",
+    "zstandard==0.26.0",
+];
+
+/// A Python with the decoders: `$SRS_PYTHON`, else a virtual environment under the target
+/// directory, made on first use from the machine's `python3` and PyPI. Failing to make one fails
+/// the test, naming the step: the check is never skipped.
+fn python() -> PathBuf {
     if let Some(p) = std::env::var_os("SRS_PYTHON") {
-        return Some(p.into());
+        return p.into();
     }
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../target/pyenv/bin/python");
-    p.exists().then_some(p)
+    let venv = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("pyenv");
+    let py = venv.join("bin/python");
+    let ready = |py: &PathBuf| {
+        Command::new(py)
+            .args(["-c", "import mcap, mcap_ros2, zstandard"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if ready(&py) {
+        return py;
+    }
+    let run = |cmd: &mut Command, what: &str| {
+        let out = cmd
+            .output()
+            .unwrap_or_else(|e| panic!("{what}: cannot run: {e}"));
+        assert!(
+            out.status.success(),
+            "{what} failed:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    run(
+        Command::new("python3").args(["-m", "venv"]).arg(&venv),
+        "python3 -m venv (set SRS_PYTHON to a Python with mcap and mcap-ros2-support instead)",
+    );
+    run(
+        Command::new(&py)
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "--quiet",
+                "--disable-pip-version-check",
+            ])
+            .args(PACKAGES),
+        "pip install of the PyPI decoders",
+    );
+    assert!(
+        ready(&py),
+        "{} cannot import the decoders after installing them",
+        py.display()
+    );
+    py
 }
 
 /// A sample of `topic` whose primitive elements hold distinct values, and those values by path.
@@ -88,10 +138,7 @@ fn num(v: &Value) -> f64 {
 
 #[test]
 fn pypi_mcap_ros2_decodes_every_field_as_the_rust_struct_holds_it() {
-    let Some(python) = python() else {
-        eprintln!("SKIPPED: no Python with mcap + mcap-ros2-support (set SRS_PYTHON)");
-        return;
-    };
+    let python = python();
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
     let file = dir.join(format!("decode-{}.mcap", std::process::id()));
     let mut rec = Recorder::new(std::fs::File::create(&file).unwrap()).unwrap();
