@@ -60,6 +60,53 @@ impl CapacityError {
     }
 }
 
+/// Calls `$body` with `$m` bound to the payload type of `$topic`, for code generic over
+/// [`Message`] that starts from a topic known only at run time (a discovered service, a recorded
+/// channel).
+#[macro_export]
+macro_rules! with_payload {
+    ($topic:expr, $m:ident => $body:expr) => {
+        match $topic {
+            $crate::Topic::Telemetry => {
+                type $m = $crate::Telemetry;
+                $body
+            }
+            $crate::Topic::Mocap => {
+                type $m = $crate::MocapFrame;
+                $body
+            }
+            $crate::Topic::State => {
+                type $m = $crate::SnakeState;
+                $body
+            }
+            $crate::Topic::World => {
+                type $m = $crate::World;
+                $body
+            }
+            $crate::Topic::PlanRequest => {
+                type $m = $crate::PlanRequest;
+                $body
+            }
+            $crate::Topic::Path => {
+                type $m = $crate::Path;
+                $body
+            }
+            $crate::Topic::Steering => {
+                type $m = $crate::Steering;
+                $body
+            }
+            $crate::Topic::Command => {
+                type $m = $crate::GaitCommand;
+                $body
+            }
+            $crate::Topic::Heartbeat => {
+                type $m = $crate::Heartbeat;
+                $body
+            }
+        }
+    };
+}
+
 /// What every payload shares: its header, its topic, and a readable form for `srs echo`.
 pub trait Message: Copy + core::fmt::Debug + ZeroCopySend + Send + Sync + 'static {
     const TOPIC: Topic;

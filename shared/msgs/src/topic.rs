@@ -152,7 +152,7 @@ impl FromStr for Topic {
 
 /// A topic with its snake, parsed from what a user types: `state` (with a default snake),
 /// `srs/0/state` or `srs/heartbeat`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct TopicName {
     pub topic: Topic,
     pub snake: u16,

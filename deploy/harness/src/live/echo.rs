@@ -78,7 +78,7 @@ pub fn echo(
 ) -> Result<()> {
     let t = TopicName::parse(topic, snake)?;
     let (_cfg, node) = cli_node(prefix)?;
-    with_type!(t.topic, M => echo_typed::<M>(&node, t, count, timeout, on))
+    srs_runtime::msgs::with_payload!(t.topic, M => echo_typed::<M>(&node, t, count, timeout, on))
 }
 
 fn echo_typed<M: Message>(
@@ -128,7 +128,7 @@ pub fn hz(
 ) -> Result<Value> {
     let t = TopicName::parse(topic, snake)?;
     let (_cfg, node) = cli_node(prefix)?;
-    with_type!(t.topic, M => hz_typed::<M>(&node, t, duration, &mut each_second))
+    srs_runtime::msgs::with_payload!(t.topic, M => hz_typed::<M>(&node, t, duration, &mut each_second))
 }
 
 /// Arrival times (ns) of messages, and their rate and interval statistics.

@@ -10,50 +10,6 @@ use iceoryx2_bb_container::string::String as _;
 use srs_runtime::msgs::*;
 use srs_runtime::{iox_config, open_pubsub};
 
-/// Calls `$body` with `M` bound to the payload type of `$topic`.
-macro_rules! with_type {
-    ($topic:expr, $m:ident => $body:expr) => {
-        match $topic {
-            Topic::Telemetry => {
-                type $m = Telemetry;
-                $body
-            }
-            Topic::Mocap => {
-                type $m = MocapFrame;
-                $body
-            }
-            Topic::State => {
-                type $m = SnakeState;
-                $body
-            }
-            Topic::World => {
-                type $m = World;
-                $body
-            }
-            Topic::PlanRequest => {
-                type $m = PlanRequest;
-                $body
-            }
-            Topic::Path => {
-                type $m = srs_runtime::msgs::Path;
-                $body
-            }
-            Topic::Steering => {
-                type $m = Steering;
-                $body
-            }
-            Topic::Command => {
-                type $m = GaitCommand;
-                $body
-            }
-            Topic::Heartbeat => {
-                type $m = Heartbeat;
-                $body
-            }
-        }
-    };
-}
-
 mod echo;
 pub use echo::{Rate, Seen, echo, hz, to_text};
 
@@ -145,7 +101,7 @@ pub fn topics(prefix: &str) -> Result<Vec<TopicRow>> {
                 if !pattern.starts_with("PublishSubscribe") {
                     return None;
                 }
-                with_type!(t.topic, M => port_counts::<M>(&node, t.snake))
+                srs_runtime::msgs::with_payload!(t.topic, M => port_counts::<M>(&node, t.snake))
             });
             let pattern = pattern.split('(').next().unwrap_or("").to_owned();
             TopicRow {
