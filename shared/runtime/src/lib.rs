@@ -25,6 +25,7 @@ mod ports;
 mod prefix;
 mod rundir;
 mod shell;
+mod tap;
 mod waitset;
 
 pub use args::{ClockMode, CommonArgs, LogFormat, WaitMode};
@@ -38,6 +39,7 @@ pub use rundir::{
     LOCK_FILE, MAX_FILE_SIZE, PrefixLock, RunDir, RunDirError, run_base, run_dir_path, this_command,
 };
 pub use shell::{Ctx, Flow, Shell, init_tracing};
+pub use tap::{ListError, Tap, discover, open_tap, payload_bytes};
 pub use waitset::Attached;
 
 /// Re-exported so role crates name one dependency for the contracts.

@@ -11,13 +11,11 @@
 use anyhow::{Context, Result, anyhow};
 use clap::Parser;
 use iceoryx2::prelude::*;
-use iceoryx2::service::static_config::messaging_pattern::MessagingPattern;
-use srs_msgs::{
-    GaitCommand, Heartbeat, Message, MocapFrame, Path, PlanRequest, SnakeState, Steering,
-    Telemetry, Topic, TopicName, World,
-};
+use srs_msgs::{Topic, TopicName};
 use srs_recorder::Recorder;
-use srs_runtime::{CommonArgs, Flow, Shell, Sub, WaitMode, init_tracing, iox_config, open_node};
+use srs_runtime::{
+    CommonArgs, Flow, Shell, Tap, WaitMode, init_tracing, iox_config, open_node, open_tap,
+};
 use std::collections::{BTreeSet, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
@@ -61,80 +59,12 @@ fn open_out(path: &std::path::Path) -> Result<File> {
         })
 }
 
-/// One subscribed service, type-erased.
-trait Tap {
-    /// Writes every waiting sample; returns how many.
-    fn drain(&mut self, rec: &mut Recorder<BufWriter<File>>) -> Result<u64>;
-}
-
-struct Typed<M: Message> {
-    sub: Sub<M>,
-    service: String,
-}
-
-impl<M: Message> Tap for Typed<M> {
-    fn drain(&mut self, rec: &mut Recorder<BufWriter<File>>) -> Result<u64> {
-        let mut n = 0;
-        while let Some(s) = self.sub.recv_ref()? {
-            let m: &M = &s;
-            // SAFETY: every payload is #[repr(C)] plain data with its padding as explicit fields,
-            // so all of its bytes are initialised.
-            let bytes = unsafe {
-                core::slice::from_raw_parts((m as *const M).cast::<u8>(), size_of::<M>())
-            };
-            let h = m.header();
-            rec.record(
-                &self.service,
-                bytes,
-                srs_runtime::now_ns(),
-                h.stamp_ns,
-                h.seq,
-            )?;
-            n += 1;
-        }
-        Ok(n)
-    }
-}
-
-fn tap(node: &Node<ipc::Service>, name: TopicName) -> Result<Box<dyn Tap>> {
-    fn open<M: Message>(node: &Node<ipc::Service>, n: TopicName) -> Result<Box<dyn Tap>> {
-        Ok(Box::new(Typed::<M> {
-            sub: Sub::open(node, n.snake)?,
-            service: n.service_name(),
-        }))
-    }
-    match name.topic {
-        Topic::Telemetry => open::<Telemetry>(node, name),
-        Topic::Mocap => open::<MocapFrame>(node, name),
-        Topic::State => open::<SnakeState>(node, name),
-        Topic::World => open::<World>(node, name),
-        Topic::PlanRequest => open::<PlanRequest>(node, name),
-        Topic::Path => open::<Path>(node, name),
-        Topic::Steering => open::<Steering>(node, name),
-        Topic::Command => open::<GaitCommand>(node, name),
-        Topic::Heartbeat => open::<Heartbeat>(node, name),
-    }
-}
-
-/// The srs publish-subscribe services of the prefix that `args` selects.
-fn discover(cfg: &Config, args: &Args) -> Result<BTreeSet<String>> {
-    let mut found = BTreeSet::new();
-    ipc::Service::list(cfg, |d| {
-        if matches!(
-            d.static_details.messaging_pattern(),
-            MessagingPattern::PublishSubscribe(_)
-        ) {
-            found.insert(d.static_details.name().as_str().to_owned());
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| anyhow!("listing services: {e:?}"))?;
-    found.retain(|s| {
-        TopicName::parse(s, 0).is_ok_and(|n| {
-            n.service_name() == *s
-                && (args.topics.is_empty() || args.topics.contains(&n.topic))
-                && (args.snakes.is_empty() || n.topic.is_global() || args.snakes.contains(&n.snake))
-        })
+/// The srs services of the prefix that `args` selects.
+fn discover(cfg: &Config, args: &Args) -> Result<BTreeSet<TopicName>> {
+    let mut found = srs_runtime::discover(cfg)?;
+    found.retain(|n| {
+        (args.topics.is_empty() || args.topics.contains(&n.topic))
+            && (args.snakes.is_empty() || n.topic.is_global() || args.snakes.contains(&n.snake))
     });
     Ok(found)
 }
@@ -155,30 +85,44 @@ fn main() -> Result<()> {
         &args.common.prefix,
         &format!("recorder.mcap.{}.taps", args.common.snake),
     )?;
-    let mut taps: HashMap<String, Box<dyn Tap>> = HashMap::new();
+    let mut taps: HashMap<TopicName, (String, Box<dyn Tap>)> = HashMap::new();
     let mut next_discovery = Instant::now();
     let mut reported_lost = 0;
     let out = args.out.clone();
     shell.run(|ctx| {
         if ctx.now >= next_discovery {
             next_discovery = ctx.now + DISCOVERY_PERIOD;
-            for service in discover(&cfg, &args)? {
-                if taps.contains_key(&service) {
+            for name in discover(&cfg, &args)? {
+                if taps.contains_key(&name) {
                     continue;
                 }
-                let name = TopicName::parse(&service, 0).expect("discover keeps srs names");
-                match tap(&node, name) {
+                let service = name.service_name();
+                match open_tap(&node, name) {
                     Ok(t) => {
                         tracing::info!(%service, "recording");
-                        taps.insert(service, t);
+                        taps.insert(name, (service, t));
                     }
-                    Err(e) => ctx.report_error(&e.context(format!("subscribing to {service}"))),
+                    Err(e) => ctx.report_error(
+                        &anyhow::Error::from(e).context(format!("subscribing to {service}")),
+                    ),
                 }
             }
         }
-        for t in taps.values_mut() {
-            t.drain(&mut rec)
-                .with_context(|| format!("recording to {}", out.display()))?;
+        for (service, t) in taps.values_mut() {
+            let mut failed = None;
+            t.drain(&mut |bytes, h| {
+                if failed.is_none()
+                    && let Err(e) =
+                        rec.record(service, bytes, srs_runtime::now_ns(), h.stamp_ns, h.seq)
+                {
+                    failed = Some(e);
+                }
+            })?;
+            if let Some(e) = failed {
+                return Err(
+                    anyhow::Error::from(e).context(format!("recording to {}", out.display()))
+                );
+            }
         }
         rec.tick(srs_runtime::now_ns())
             .with_context(|| format!("recording to {}", out.display()))?;
