@@ -3,6 +3,7 @@
 use anyhow::{Context, Result};
 use clap::Args;
 use srs_msgs::{Topic, TopicName};
+use srs_recorder::provenance::PROVENANCE_METADATA;
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
 
@@ -100,11 +101,20 @@ pub fn info(a: &InfoArgs) -> Result<()> {
             counter("lost", c.stats.lost)
         );
     }
+    // What the file says is shown with its control characters escaped.
+    let shown = |s: &str| srs_recorder::provenance::clean_value(s);
+    let provenance = info.metadata.get(PROVENANCE_METADATA);
+    for (k, v) in provenance.into_iter().flatten() {
+        println!("provenance {:<14} {}", shown(k), shown(v));
+    }
     for (name, m) in &info.metadata {
-        if meta.is_none_or(|r| r != m) {
+        if meta.is_none_or(|r| r != m) && provenance.is_none_or(|p| p != m) {
             let kv: Vec<String> = m.iter().map(|(k, v)| format!("{k}={v}")).collect();
-            println!("metadata  {name}: {}", kv.join(" "));
+            println!("metadata  {}: {}", shown(name), shown(&kv.join(" ")));
         }
+    }
+    if provenance.is_none() {
+        println!("provenance none: no {PROVENANCE_METADATA} record");
     }
     if meta.is_none() {
         println!("recorder  no srs.recorder record: the recording was not finished");

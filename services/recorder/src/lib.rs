@@ -3,6 +3,7 @@
 //! and at least once a second) and the reader `srs info` uses, which also reads a file cut short.
 //! No IPC: the `srs-recorder` binary is in shell/.
 
+pub mod provenance;
 pub mod read;
 pub mod schema;
 pub mod writer;

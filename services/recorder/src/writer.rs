@@ -264,6 +264,14 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(())
     }
 
+    /// Gives the file up after a failed write (a full disk): nothing more is written, no summary
+    /// (mcap's writer refuses every write after a failure), and `W` is handed back as it is, so
+    /// the file ends after its last good chunk (and perhaps part of the one that failed, where
+    /// a reader stops).
+    pub fn abandon(self) -> W {
+        self.writer.into_inner()
+    }
+
     /// Writes the `srs.recorder` metadata record (per channel `<service>.messages`, `.gaps`,
     /// `.lost`, `.resets`), then the summary section; returns the counters and the writer.
     pub fn finish(mut self) -> Result<(Vec<ChannelStats>, W), RecordError> {

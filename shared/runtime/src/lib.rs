@@ -36,7 +36,8 @@ pub use error::{FileUse, IoxOpenError, OpenError, ReceiveError, SendError};
 pub use ports::{Pub, Received, Sub, SubStats, iox_config, open_event, open_node, open_pubsub};
 pub use prefix::{MAX_PREFIX_LEN, PrefixError, parse_prefix, validate_prefix};
 pub use rundir::{
-    LOCK_FILE, MAX_FILE_SIZE, PrefixLock, RunDir, RunDirError, run_base, run_dir_path, this_command,
+    LOCK_FILE, MAX_FILE_SIZE, PrefixLock, RunDir, RunDirError, run_base, run_dir_path,
+    this_command, utc,
 };
 pub use shell::{Ctx, Flow, Shell, init_tracing};
 pub use tap::{ListError, Tap, discover, open_tap, payload_bytes};

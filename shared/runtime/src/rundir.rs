@@ -540,7 +540,7 @@ fn describe(holder: Option<Holder>) -> String {
 }
 
 /// Seconds since the epoch as `YYYY-MM-DDTHH:MM:SSZ`.
-fn utc(secs: u64) -> String {
+pub fn utc(secs: u64) -> String {
     // Days to civil date (H. Hinnant's algorithm), valid for any date after 1970.
     let days = (secs / 86_400) as i64;
     let rem = secs % 86_400;

@@ -6,7 +6,12 @@
 //! then covers up to 8 kHz per topic. Every gap seen is reported in the heartbeat (`errors`,
 //! `last_error`) and written at the end in the `srs.recorder` metadata record. SIGINT/SIGTERM
 //! finish the file (summary and all); after a SIGKILL the file keeps every closed chunk (closed
-//! at least once a second).
+//! at least once a second). The file opens with the `srs.provenance` metadata record (`--meta`
+//! pairs and what the recorder knows itself: version, git revision, host, start time). A write
+//! that fails (a full disk) ends the recorder with an error naming the file, which keeps its
+//! last good chunk: nothing more is written to it.
+
+mod out;
 
 use anyhow::{Context, Result, anyhow};
 use clap::Parser;
@@ -16,11 +21,10 @@ use srs_recorder::Recorder;
 use srs_runtime::{
     CommonArgs, Flow, Shell, Tap, WaitMode, init_tracing, iox_config, open_node, open_tap,
 };
+use std::collections::BTreeMap;
 use std::collections::{BTreeSet, HashMap};
-use std::fs::File;
 use std::io::BufWriter;
-use std::os::unix::fs::OpenOptionsExt;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 #[derive(Parser)]
@@ -31,9 +35,16 @@ use std::time::{Duration, Instant};
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
-    /// The MCAP file (created 0600; an existing regular file is replaced, a symlink refused).
+    /// The MCAP file (created 0600, a symlink refused; an existing one: see --if-exists).
     #[arg(long)]
     out: PathBuf,
+    /// When --out exists and is not empty: replace it, refuse, or write <stem>.1.mcap (.2, …)
+    /// beside it (what a pipeline's recorder role does, so a restart never truncates).
+    #[arg(long, value_enum, default_value = "replace")]
+    if_exists: out::IfExists,
+    /// A provenance pair for the srs.provenance record (repeated): pipeline=…, scenario=….
+    #[arg(long = "meta", value_name = "KEY=VALUE", value_parser = srs_recorder::provenance::parse_meta)]
+    meta: Vec<(String, String)>,
     /// Record only these topics (comma separated names: telemetry,state,...); default all.
     #[arg(long, value_delimiter = ',')]
     topics: Vec<Topic>,
@@ -42,21 +53,39 @@ struct Args {
     snakes: Vec<u16>,
 }
 
-/// Opens the output: never through a symlink, created 0600.
-fn open_out(path: &std::path::Path) -> Result<File> {
-    std::fs::OpenOptions::new()
-        .write(true)
-        .create(true)
-        .truncate(true)
-        .mode(0o600)
-        .custom_flags(libc::O_NOFOLLOW)
-        .open(path)
-        .with_context(|| {
-            format!(
-                "opening {} for the recording (a symlink is refused)",
-                path.display()
-            )
-        })
+/// The `srs.provenance` record: the `--meta` pairs and what the recorder knows itself.
+fn provenance(args: &Args, file: &Path) -> Result<BTreeMap<String, String>> {
+    use srs_recorder::provenance::{MAX_ENTRIES, clean_value};
+    if args.meta.len() > MAX_ENTRIES {
+        anyhow::bail!("{} --meta pairs, at most {MAX_ENTRIES}", args.meta.len());
+    }
+    let mut m: BTreeMap<String, String> = args.meta.iter().cloned().collect();
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    m.insert("srs_version".into(), env!("CARGO_PKG_VERSION").into());
+    m.insert("git_revision".into(), env!("SRS_GIT_REVISION").into());
+    m.insert("host".into(), clean_value(&host_name()));
+    m.insert("start_time".into(), srs_runtime::utc(now / 1_000_000_000));
+    m.insert("start_unix_ns".into(), now.to_string());
+    m.insert("file".into(), clean_value(&file.display().to_string()));
+    if file != args.out {
+        m.insert(
+            "continues".into(),
+            clean_value(&args.out.display().to_string()),
+        );
+    }
+    Ok(m)
+}
+
+fn host_name() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: gethostname writes at most `buf.len()` bytes into our buffer.
+    if unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) } != 0 {
+        return "unknown".into();
+    }
+    let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+    String::from_utf8_lossy(&buf[..end]).into_owned()
 }
 
 /// The srs services of the prefix that `args` selects.
@@ -76,9 +105,19 @@ fn main() -> Result<()> {
     init_tracing(args.common.log_format);
     args.common.wait = WaitMode::Poll;
     args.common.poll_interval_us = args.common.poll_interval_us.min(1000);
-    let file = open_out(&args.out)?;
+    // A file size limit (RLIMIT_FSIZE) makes the write fail with EFBIG instead of killing us.
+    // SAFETY: setting a signal's disposition to ignore, before any other thread exists.
+    unsafe { libc::signal(libc::SIGXFSZ, libc::SIG_IGN) };
+    let (file, path) = out::open_out(&args.out, args.if_exists)?;
+    let meta = provenance(&args, &path)?;
     let mut rec = Recorder::new(BufWriter::new(file))
-        .with_context(|| format!("starting the recording {}", args.out.display()))?;
+        .and_then(|mut r| {
+            r.metadata(srs_recorder::provenance::PROVENANCE_METADATA, meta)?;
+            r.flush()?;
+            Ok(r)
+        })
+        .with_context(|| format!("starting the recording {}", path.display()))?;
+    tracing::info!(file = %path.display(), "recording");
     let shell = Shell::new("recorder", "mcap", &args.common)?;
     let cfg = iox_config(&args.common.prefix)?;
     let node = open_node(
@@ -88,8 +127,10 @@ fn main() -> Result<()> {
     let mut taps: HashMap<TopicName, (String, Box<dyn Tap>)> = HashMap::new();
     let mut next_discovery = Instant::now();
     let mut reported_lost = 0;
-    let out = args.out.clone();
-    shell.run(|ctx| {
+    let out = path.clone();
+    // Set when a write failed: the file is given up as it is (no summary after a bad write).
+    let mut write_failed = false;
+    let ran = shell.run(|ctx| {
         if ctx.now >= next_discovery {
             next_discovery = ctx.now + DISCOVERY_PERIOD;
             for name in discover(&cfg, &args)? {
@@ -119,13 +160,16 @@ fn main() -> Result<()> {
                 }
             })?;
             if let Some(e) = failed {
+                write_failed = true;
                 return Err(
                     anyhow::Error::from(e).context(format!("recording to {}", out.display()))
                 );
             }
         }
-        rec.tick(srs_runtime::now_ns())
-            .with_context(|| format!("recording to {}", out.display()))?;
+        if let Err(e) = rec.tick(srs_runtime::now_ns()) {
+            write_failed = true;
+            return Err(anyhow::Error::from(e).context(format!("recording to {}", out.display())));
+        }
         let stats = rec.stats();
         let lost: u64 = stats.iter().map(|s| s.lost).sum();
         if lost > reported_lost {
@@ -138,12 +182,20 @@ fn main() -> Result<()> {
             ctx.report_error(&anyhow!("recorder saw seq gaps: {}", gaps.join(", ")));
         }
         Ok(Flow::Continue)
-    })?;
-    let (stats, _) = rec
+    });
+    if write_failed {
+        // Whatever the buffer still holds is dropped unwritten.
+        let (_file, _unwritten) = rec.abandon().into_parts();
+        tracing::error!(file = %path.display(), "the recording stopped after its last good chunk");
+        return ran;
+    }
+    let finished = rec
         .finish()
-        .with_context(|| format!("finishing {}", args.out.display()))?;
+        .with_context(|| format!("finishing {}", path.display()));
+    ran?;
+    let (stats, _) = finished?;
     let total: u64 = stats.iter().map(|s| s.messages).sum();
     let lost: u64 = stats.iter().map(|s| s.lost).sum();
-    tracing::info!(file = %args.out.display(), channels = stats.len(), messages = total, lost, "recording finished");
+    tracing::info!(file = %path.display(), channels = stats.len(), messages = total, lost, "recording finished");
     Ok(())
 }
