@@ -39,13 +39,24 @@ pub fn layout_version(type_name: &str) -> String {
 }
 
 /// Which publisher of a service a sample came from, as far as its bytes tell: every process
-/// publishes into the one heartbeat service, each numbering its own seq, so there it is the pid;
-/// elsewhere 0 (one publisher per topic and snake; during a swap two interleave, and their seqs
-/// count as resets and gaps).
+/// publishes into the one heartbeat service, each shell numbering its own seq, so there it is
+/// the pid and the role (one process can run two shells: `srs navigate` runs the supervisor's
+/// and its own watcher's); elsewhere 0 (one publisher per topic and snake; during a swap two
+/// interleave, and their seqs count as resets and gaps).
 pub fn publisher_key(topic: Topic, bytes: &[u8]) -> u64 {
     const PID: usize = core::mem::offset_of!(Heartbeat, pid);
+    const ROLE: usize = core::mem::offset_of!(Heartbeat, role);
+    const ROLE_LEN: usize = core::mem::size_of::<srs_msgs::FixedStr<30>>();
     match (topic, bytes.get(PID..PID + 4)) {
-        (Topic::Heartbeat, Some(b)) => u64::from(u32::from_le_bytes(b.try_into().expect("4"))),
+        (Topic::Heartbeat, Some(b)) => {
+            let pid = u64::from(u32::from_le_bytes(b.try_into().expect("4")));
+            // FNV-1a of the role's bytes, in the upper half.
+            let role = bytes.get(ROLE..ROLE + ROLE_LEN).unwrap_or_default();
+            let h = role.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, &b| {
+                (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+            });
+            (h << 32) ^ pid
+        }
         _ => 0,
     }
 }

@@ -88,16 +88,38 @@ fn host_name() -> String {
     String::from_utf8_lossy(&buf[..end]).into_owned()
 }
 
-/// The srs services of the prefix that `args` selects.
-fn discover(cfg: &Config, args: &Args) -> Result<BTreeSet<TopicName>> {
-    let mut found = srs_runtime::discover(cfg)?;
-    found.retain(|n| {
-        (args.topics.is_empty() || args.topics.contains(&n.topic))
-            && (args.snakes.is_empty() || n.topic.is_global() || args.snakes.contains(&n.snake))
+/// Lists the srs services of the prefix that `topics` and `snakes` select, every
+/// [`DISCOVERY_PERIOD`], on a thread of its own: listing hundreds of services takes long enough
+/// to overflow the subscribers if the loop did it. Ends when the receiver is gone.
+fn discovery(
+    cfg: Config,
+    topics: Vec<Topic>,
+    snakes: Vec<u16>,
+) -> std::sync::mpsc::Receiver<Result<BTreeSet<TopicName>, String>> {
+    let (tx, rx) = std::sync::mpsc::sync_channel(1);
+    std::thread::spawn(move || {
+        loop {
+            let found = srs_runtime::discover(&cfg)
+                .map(|mut found| {
+                    found.retain(|n| {
+                        (topics.is_empty() || topics.contains(&n.topic))
+                            && (snakes.is_empty()
+                                || n.topic.is_global()
+                                || snakes.contains(&n.snake))
+                    });
+                    found
+                })
+                .map_err(|e| format!("{e:#}"));
+            if tx.send(found).is_err() {
+                return;
+            }
+            std::thread::sleep(DISCOVERY_PERIOD);
+        }
     });
-    Ok(found)
+    rx
 }
 
+/// How often the services are listed again.
 const DISCOVERY_PERIOD: Duration = Duration::from_millis(250);
 
 fn main() -> Result<()> {
@@ -125,15 +147,22 @@ fn main() -> Result<()> {
         &format!("recorder.mcap.{}.taps", args.common.snake),
     )?;
     let mut taps: HashMap<TopicName, (String, Box<dyn Tap>)> = HashMap::new();
-    let mut next_discovery = Instant::now();
+    let discovered = discovery(cfg, args.topics.clone(), args.snakes.clone());
     let mut reported_lost = 0;
+    let mut next_report = Instant::now();
     let out = path.clone();
     // Set when a write failed: the file is given up as it is (no summary after a bad write).
     let mut write_failed = false;
     let ran = shell.run(|ctx| {
-        if ctx.now >= next_discovery {
-            next_discovery = ctx.now + DISCOVERY_PERIOD;
-            for name in discover(&cfg, &args)? {
+        while let Ok(found) = discovered.try_recv() {
+            let found = match found {
+                Ok(f) => f,
+                Err(e) => {
+                    ctx.report_error(&anyhow!("listing the services: {e}"));
+                    continue;
+                }
+            };
+            for name in found {
                 if taps.contains_key(&name) {
                     continue;
                 }
@@ -149,9 +178,11 @@ fn main() -> Result<()> {
                 }
             }
         }
+        let mut drained = 0u64;
         for (service, t) in taps.values_mut() {
             let mut failed = None;
             t.drain(&mut |bytes, h| {
+                drained += 1;
                 if failed.is_none()
                     && let Err(e) =
                         rec.record(service, bytes, srs_runtime::now_ns(), h.stamp_ns, h.seq)
@@ -166,20 +197,31 @@ fn main() -> Result<()> {
                 );
             }
         }
+        // While samples come, the next pass follows at once (a publisher catching up after a
+        // stall sends a burst that would overflow the subscriber buffer in one poll interval);
+        // idle, the loop sleeps the poll interval.
+        if drained > 0 {
+            ctx.wake_at(ctx.now);
+        }
         if let Err(e) = rec.tick(srs_runtime::now_ns()) {
             write_failed = true;
             return Err(anyhow::Error::from(e).context(format!("recording to {}", out.display())));
         }
-        let stats = rec.stats();
-        let lost: u64 = stats.iter().map(|s| s.lost).sum();
-        if lost > reported_lost {
-            reported_lost = lost;
-            let gaps: Vec<String> = stats
-                .iter()
-                .filter(|s| s.gaps > 0)
-                .map(|s| format!("{} lost {} in {} gaps", s.service, s.lost, s.gaps))
-                .collect();
-            ctx.report_error(&anyhow!("recorder saw seq gaps: {}", gaps.join(", ")));
+        // Looked at once a second: a recorder that falls behind says so without flooding the
+        // log (and without copying every channel's counters on every pass).
+        if ctx.now >= next_report {
+            next_report = ctx.now + Duration::from_secs(1);
+            let stats = rec.stats();
+            let lost: u64 = stats.iter().map(|s| s.lost).sum();
+            if lost > reported_lost {
+                reported_lost = lost;
+                let gaps: Vec<String> = stats
+                    .iter()
+                    .filter(|s| s.gaps > 0)
+                    .map(|s| format!("{} lost {} in {} gaps", s.service, s.lost, s.gaps))
+                    .collect();
+                ctx.report_error(&anyhow!("recorder saw seq gaps: {}", gaps.join(", ")));
+            }
         }
         Ok(Flow::Continue)
     });
