@@ -466,6 +466,14 @@ impl Launcher {
                 role.spec.name, sup.max_restarts, sup.within_s
             );
             tracing::error!(role = %role.spec.name, last_exit = %why, "{reason}");
+            role.hold = Some(Hold::Failed(reason.clone()));
+            // A later `srs start` is no restart to time.
+            role.exited_at = None;
+            if role.spec.optional {
+                tracing::error!(role = %role.spec.name, "an optional role: the pipeline runs on without it");
+                ctx.report_error(&anyhow!("{reason} (optional: the pipeline runs on)"));
+                return;
+            }
             if self.first_safe.is_none() {
                 self.first_safe = Some(SafeState {
                     role: role.spec.name.clone(),
@@ -475,9 +483,6 @@ impl Launcher {
                     message: reason.clone(),
                 });
             }
-            role.hold = Some(Hold::Failed(reason.clone()));
-            // A later `srs start` is no restart to time.
-            role.exited_at = None;
             self.enter_safe_state(&reason, ctx);
             return;
         }

@@ -10,6 +10,7 @@
 //! depends_on = []          # roles that must be ready first
 //! snake = 3                # serve this snake instead of the pipeline's --snake (optional)
 //! restart = "permanent"    # permanent | transient | temporary
+//! optional = false         # true: the pipeline runs on without it (see `RoleSpec::optional`)
 //! [role.alternatives.radio] # `srs swap link radio` runs this instead (binary, args, config)
 //! binary = "srs-radio"
 //!
@@ -88,6 +89,11 @@ pub struct RoleSpec {
     /// does not depend on them, so they close no loop.
     #[serde(default)]
     pub taps: Vec<String>,
+    /// A role the pipeline runs without (the recorder): given up past the restart limit, it
+    /// stays down (`srs ps` says why, `srs start` tries again) and the others run on, with no
+    /// safe state.
+    #[serde(default)]
+    pub optional: bool,
 }
 
 fn default_ready_timeout() -> f64 {
