@@ -50,6 +50,9 @@ enum Cmd {
         /// Seconds a role has to exit after SIGTERM before it is killed.
         #[arg(long, default_value_t = 3.0, value_parser = positive, allow_negative_numbers = true)]
         stop_timeout: f64,
+        /// Record every topic to this MCAP file (a `recorder` role; a restart writes FILE.1.mcap).
+        #[arg(long, value_name = "FILE")]
+        record: Option<PathBuf>,
     },
     /// List the services of a prefix with their types, publishers and subscribers.
     Topics {
@@ -178,6 +181,7 @@ fn run(cli: Cli) -> Result<()> {
             pipeline,
             common,
             stop_timeout,
+            record,
         } => {
             // Flattened with the roles' common flags, but a pipeline gives each role its own.
             if let Some(c) = &common.config {
@@ -190,7 +194,10 @@ fn run(cli: Cli) -> Result<()> {
             }
             init_tracing(common.log_format);
             let path = pipeline.unwrap_or_else(|| repo_file("deploy/pipelines/sim.toml"));
-            let pipeline = Pipeline::load(&path)?;
+            let mut pipeline = Pipeline::load(&path)?;
+            if let Some(file) = &record {
+                record_cmd::add_to(&mut pipeline, &path, file)?;
+            }
             let exe_dir = std::env::current_exe()
                 .context("locating the srs executable")?
                 .parent()

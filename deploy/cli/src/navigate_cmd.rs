@@ -10,6 +10,7 @@ use clap::Args;
 use srs_harness::navigate::{
     self, Asked, Ending, Observer, Producers, RunSpec, Summary, files, report,
 };
+use srs_harness::recording;
 use srs_msgs::{MocapFrame, Path, Steering};
 use srs_scenario::Scenario;
 use srs_supervisor::{Pipeline, Supervision};
@@ -38,6 +39,9 @@ pub struct NavArgs {
     /// Box sides from a table written by `srs calibrate` (×1.5, the paper's safety factor).
     #[arg(long)]
     pub calibration: Option<PathBuf>,
+    /// Record nothing (by default every topic goes to <out>/run.mcap; see `srs info`).
+    #[arg(long)]
+    pub no_record: bool,
     /// Replaces the pipeline's `[supervision]` (`srs chaos` sets the limits its plan needs).
     #[arg(skip)]
     pub supervision: Option<Supervision>,
@@ -78,10 +82,7 @@ pub fn out_dir(a: &NavArgs) -> Result<PathBuf> {
 /// The pipeline of a run, with `srs chaos`'s supervision when it sets one.
 /// The pipeline to run and who produces the topics the run watches, by the file's graph.
 pub fn pipeline(a: &NavArgs) -> Result<(Pipeline, Producers)> {
-    let path = a
-        .pipeline
-        .clone()
-        .unwrap_or_else(|| crate::repo_file("deploy/pipelines/navigate.toml"));
+    let path = pipeline_file(a);
     let mut pipeline = Pipeline::load(&path)?;
     if let Some(s) = &a.supervision {
         pipeline.supervision = s.clone();
@@ -89,6 +90,12 @@ pub fn pipeline(a: &NavArgs) -> Result<(Pipeline, Producers)> {
     let producers = Producers::of_pipeline(&pipeline)
         .with_context(|| format!("pipeline {}", path.display()))?;
     Ok((pipeline, producers))
+}
+
+fn pipeline_file(a: &NavArgs) -> PathBuf {
+    a.pipeline
+        .clone()
+        .unwrap_or_else(|| crate::repo_file("deploy/pipelines/navigate.toml"))
 }
 
 /// What the terminal shows while the run goes: the banner, the plan, a progress bar.
@@ -167,7 +174,14 @@ pub fn run_with(a: &NavArgs, extra: &mut dyn Observer) -> Result<Summary> {
     crate::outfile::write(&tracker_cfg, tcfg)?;
     let tracker_config = std::fs::canonicalize(&tracker_cfg)
         .with_context(|| format!("resolving {}", tracker_cfg.display()))?;
-    let (pipeline, producers) = pipeline(a)?;
+    let (mut pipeline, producers) = pipeline(a)?;
+    let recording = (!a.no_record).then(|| out.join(recording::RUN_FILE));
+    if let Some(file) = &recording {
+        recording::clear_run_files(file)?;
+        let run = srs_runtime::this_command();
+        let meta = recording::provenance(&pipeline, &pipeline_file(a), Some(&a.scenario), &run);
+        recording::add_recorder(&mut pipeline, file, &meta)?;
+    }
     let exe_dir = std::env::current_exe()?
         .parent()
         .map(PathBuf::from)
@@ -189,6 +203,9 @@ pub fn run_with(a: &NavArgs, extra: &mut dyn Observer) -> Result<Summary> {
         bin_dirs: vec![exe_dir],
     };
     let ran = navigate::run(spec, &mut (&mut progress, extra))?;
+    if let Some(file) = &recording {
+        print!("{}", recording::report(file));
+    }
     if let Some(safe) = &ran.outcome.safe_state {
         println!("safe state: {} at {:.1} s", safe.message, safe.at_s);
     }

@@ -5,7 +5,7 @@ use clap::Args;
 use srs_msgs::{Topic, TopicName};
 use srs_recorder::provenance::PROVENANCE_METADATA;
 use std::os::unix::process::CommandExt;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, Args)]
 pub struct RecordArgs {
@@ -45,6 +45,24 @@ pub fn record(a: &RecordArgs) -> Result<()> {
             .arg(list(a.snakes.iter().map(u16::to_string).collect()));
     }
     Err(cmd.exec()).with_context(|| format!("running {}", bin.display()))
+}
+
+/// `srs up --record FILE`: the recorder role added to `pipeline` (loaded from `path`); an
+/// existing recording is never replaced.
+pub fn add_to(pipeline: &mut srs_supervisor::Pipeline, path: &Path, file: &Path) -> Result<()> {
+    use srs_harness::recording;
+    if std::fs::symlink_metadata(file).is_ok_and(|m| !m.is_file() || m.len() > 0) {
+        return Err(crate::outcome::Outcome::usage(format!(
+            "srs up --record {}: it exists; a recording is never replaced (remove it or name \
+             another)",
+            file.display()
+        ))
+        .into());
+    }
+    let meta = recording::provenance(pipeline, path, None, "srs up");
+    recording::add_recorder(pipeline, file, &meta)?;
+    tracing::info!(file = %file.display(), "recording the pipeline");
+    Ok(())
 }
 
 pub fn info(a: &InfoArgs) -> Result<()> {

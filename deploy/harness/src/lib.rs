@@ -8,3 +8,4 @@ pub mod live;
 pub mod loadtest;
 pub mod navigate;
 pub mod ps;
+pub mod recording;
