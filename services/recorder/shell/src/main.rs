@@ -132,13 +132,21 @@ fn main() -> Result<()> {
     unsafe { libc::signal(libc::SIGXFSZ, libc::SIG_IGN) };
     let (file, path) = out::open_out(&args.out, args.if_exists)?;
     let meta = provenance(&args, &path)?;
-    let mut rec = Recorder::new(BufWriter::new(file))
-        .and_then(|mut r| {
-            r.metadata(srs_recorder::provenance::PROVENANCE_METADATA, meta)?;
-            r.flush()?;
-            Ok(r)
-        })
-        .with_context(|| format!("starting the recording {}", path.display()))?;
+    let started = Recorder::new(BufWriter::new(file)).and_then(|mut r| {
+        r.metadata(srs_recorder::provenance::PROVENANCE_METADATA, meta)?;
+        r.flush()?;
+        Ok(r)
+    });
+    let mut rec = match started {
+        Ok(r) => r,
+        Err(e) => {
+            // Not even the header fitted (a full disk): no empty file is left behind.
+            if std::fs::symlink_metadata(&path).is_ok_and(|m| m.is_file() && m.len() == 0) {
+                let _ = std::fs::remove_file(&path);
+            }
+            return Err(e).with_context(|| format!("starting the recording {}", path.display()));
+        }
+    };
     tracing::info!(file = %path.display(), "recording");
     let shell = Shell::new("recorder", "mcap", &args.common)?;
     let cfg = iox_config(&args.common.prefix)?;
