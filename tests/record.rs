@@ -365,3 +365,90 @@ taps = ["telemetry", "mocap", "state", "command"]
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A real full disk: `srs up --record` into a 128 KiB tmpfs (a private mount namespace, as
+/// tests/navigate.rs's full-disk run: root and mount are needed, and the test fails without
+/// them rather than pass). The recorder fails with ENOSPC naming the file, its restarts find no
+/// room for a header (and leave no file), it is given up as an optional role, and the pipeline
+/// runs on without a safe state; the file keeps its closed chunks.
+#[test]
+fn a_full_tmpfs_gives_the_recorder_up_and_the_pipeline_runs_on() {
+    for tool in ["unshare", "mount", "cp"] {
+        assert!(
+            ["/usr/bin", "/bin", "/usr/sbin", "/sbin"]
+                .iter()
+                .any(|d| Path::new(d).join(tool).exists()),
+            "{tool} is needed for the full-disk test"
+        );
+    }
+    let guard = PrefixGuard::new("rectmpfs");
+    let prefix = guard.prefix.as_str();
+    let base = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(prefix);
+    let (out, copy) = (base.join("out"), base.join("copy"));
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::create_dir_all(&copy).unwrap();
+    let log = base.join("up.log");
+    let script = r#"
+        set -u
+        mount -t tmpfs -o size=128k tmpfs "$OUT" || exit 90
+        "$@" &
+        pid=$!
+        sleep 12
+        kill -INT $pid
+        wait $pid
+        rc=$?
+        cp -a "$OUT/." "$COPY/"
+        exit $rc
+    "#;
+    let file = out.join("run.mcap");
+    let pipeline = deploy_dir().join("pipelines/sim.toml");
+    let log_out = std::fs::File::create(&log).unwrap();
+    let log_err = log_out.try_clone().unwrap();
+    let mut sh = Proc::spawn(
+        "sh (srs up --record on a tmpfs)",
+        Command::new("unshare")
+            .env("OUT", &out)
+            .env("COPY", &copy)
+            .env("RUST_LOG", "info")
+            .args(["-m", "--propagation", "private", "sh", "-c", script, "sh"])
+            .arg(bin("srs"))
+            .arg("up")
+            .arg(&pipeline)
+            .args(["--prefix", prefix, "--record"])
+            .arg(&file)
+            .stdout(log_out)
+            .stderr(log_err),
+    );
+    // While the disk is full and the recorder given up, the sim still publishes.
+    let text = wait_for(Duration::from_secs(60), || {
+        let text = std::fs::read_to_string(&log).unwrap_or_default();
+        text.contains("optional: the pipeline runs on")
+            .then_some(text)
+    })
+    .unwrap_or_else(|| panic!("{}", std::fs::read_to_string(&log).unwrap_or_default()));
+    assert!(
+        text.contains(&format!("recording to {}", file.display()))
+            && text.contains("No space left on device"),
+        "{text}"
+    );
+    let seq = |v: serde_json::Value| v["header"]["seq"].as_u64().unwrap();
+    let before = seq(last(prefix, "telemetry"));
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(seq(last(prefix, "telemetry")) > before);
+    let status = sh.child.wait().unwrap();
+    assert!(status.success(), "srs up: {status:?}");
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(!text.contains("safe state"), "{text}");
+    let (_, info) = read(&copy.join("run.mcap"));
+    assert!(!info.complete);
+    assert!(info.channels["srs/0/telemetry"].stats.messages > 10);
+    assert!(
+        info.metadata
+            .contains_key(srs_recorder::provenance::PROVENANCE_METADATA)
+    );
+    assert!(
+        !copy.join("run.1.mcap").exists(),
+        "an empty restart file was left"
+    );
+    std::fs::remove_dir_all(&base).ok();
+}
