@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::Command;
 
 /// Every role library, the in-process closed loops, and the figures.
-const LIBRARIES: [&str; 12] = [
+const LIBRARIES: [&str; 13] = [
     "srs-sim",
     "srs-sensing",
     "srs-controller",
@@ -21,6 +21,7 @@ const LIBRARIES: [&str; 12] = [
     "srs-studies",
     "srs-plots",
     "srs-recorder",
+    "srs-view",
 ];
 
 /// Crates a library must not reach (exact names: `iceoryx2-bb-*` is not `iceoryx2`).
