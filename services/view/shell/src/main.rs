@@ -1,0 +1,152 @@
+//! The live view: every srs topic of a prefix, and the scene, to Foxglove over WebSocket.
+//!
+//! Services are discovered every 250 ms and tapped (plain subscribers: safe overflow, the
+//! publishers never wait), polled every millisecond at most. Each sample goes out raw on a channel
+//! named after its service, with the recorder's schema (ros2msg, `cdr`: the 4-byte header and the
+//! payload's exact bytes), and through the scene library to `srs/<snake>/scene`, `srs/health` and
+//! `srs/log`. The Foxglove server is read-only (no client publishing, services or parameters) and
+//! sits behind the subprotocol bridge (`bridge.rs`), so both `foxglove.sdk.v1` and the legacy
+//! `foxglove.websocket.v1` viewers connect. Loopback by default: whoever reaches the port sees
+//! every topic.
+
+mod bridge;
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use foxglove::{ChannelBuilder, PartialMetadata, RawChannel, WebSocketServer};
+use srs_msgs::TopicName;
+use srs_runtime::{
+    CommonArgs, Flow, Shell, Tap, WaitMode, init_tracing, iox_config, open_node, open_tap,
+};
+use srs_view::Scene;
+use std::collections::{BTreeSet, HashMap};
+use std::io::Write;
+use std::net::TcpListener;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+#[derive(Parser)]
+#[command(
+    version,
+    about = "SRS live view: every topic of a prefix and the scene, to Foxglove over WebSocket"
+)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Address to listen on. Anything but loopback lets everyone who reaches the port see every
+    /// topic (no authentication): ask for it explicitly.
+    #[arg(long, default_value = "127.0.0.1")]
+    host: String,
+    /// Port to listen on (0: any free port; the line printed on stdout says which).
+    #[arg(long, default_value_t = 8765)]
+    port: u16,
+}
+
+const DISCOVERY_PERIOD: Duration = Duration::from_millis(250);
+
+fn is_loopback(host: &str) -> bool {
+    host == "localhost"
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|a| a.is_loopback())
+}
+
+fn raw_channel(name: TopicName) -> Result<Arc<RawChannel>> {
+    let service = name.service_name();
+    ChannelBuilder::new(service.clone())
+        .message_encoding(srs_view::RAW_ENCODING)
+        .schema(srs_view::raw_schema(name.topic))
+        .add_metadata("type_name", srs_recorder::type_name(name.topic))
+        .build_raw()
+        .with_context(|| format!("the channel of {service}"))
+}
+
+fn main() -> Result<()> {
+    let mut args = Args::parse();
+    init_tracing(args.common.log_format);
+    args.common.wait = WaitMode::Poll;
+    args.common.poll_interval_us = args.common.poll_interval_us.min(1000);
+    if !is_loopback(&args.host) {
+        tracing::warn!(host = %args.host, "listening beyond loopback: everyone who reaches the port sees every topic");
+    }
+    let listener = TcpListener::bind((args.host.as_str(), args.port))
+        .with_context(|| format!("listening on {}:{}", args.host, args.port))?;
+    let addr = listener.local_addr()?;
+    let server = WebSocketServer::new()
+        .name("srs-view")
+        .bind("127.0.0.1", 0)
+        .start_blocking()
+        .context("starting the Foxglove WebSocket server")?;
+    let inner = std::net::SocketAddr::from(([127, 0, 0, 1], server.port()));
+    std::thread::Builder::new()
+        .name("view-listen".into())
+        .spawn(move || bridge::serve(listener, inner))?;
+
+    let shell = Shell::new("view", "foxglove", &args.common)?;
+    let cfg = iox_config(&args.common.prefix)?;
+    let node = open_node(
+        &args.common.prefix,
+        &format!("view.foxglove.{}.taps", args.common.snake),
+    )?;
+    tracing::info!(%addr, prefix = %args.common.prefix, "live view");
+    println!("listening on ws://{addr}");
+    std::io::stdout().flush()?;
+
+    let mut taps: HashMap<TopicName, (Arc<RawChannel>, Box<dyn Tap>)> = HashMap::new();
+    let mut scene_channels: HashMap<String, Arc<RawChannel>> = HashMap::new();
+    let mut scene = Scene::new();
+    let mut next_discovery = Instant::now();
+    let mut buf = Vec::new();
+    let mut outs = Vec::new();
+    shell.run(|ctx| {
+        if ctx.now >= next_discovery {
+            next_discovery = ctx.now + DISCOVERY_PERIOD;
+            let found: BTreeSet<TopicName> = srs_runtime::discover(&cfg)?;
+            for name in found {
+                if taps.contains_key(&name) {
+                    continue;
+                }
+                let opened = raw_channel(name).and_then(|c| Ok((c, open_tap(&node, name)?)));
+                match opened {
+                    Ok(t) => {
+                        tracing::info!(service = %name.service_name(), "viewing");
+                        taps.insert(name, t);
+                    }
+                    Err(e) => ctx.report_error(
+                        &e.context(format!("subscribing to {}", name.service_name())),
+                    ),
+                }
+            }
+        }
+        for (name, (channel, tap)) in taps.iter_mut() {
+            tap.drain(&mut |bytes, _h| {
+                let now = srs_runtime::now_ns();
+                if channel.has_sinks() {
+                    srs_view::raw_message(bytes, &mut buf);
+                    channel.log_with_meta(&buf, PartialMetadata::with_log_time(now));
+                }
+                outs.extend(scene.ingest(*name, bytes, now));
+            })?;
+        }
+        let now = srs_runtime::now_ns();
+        outs.extend(scene.tick(now));
+        for o in outs.drain(..) {
+            let channel = match scene_channels.get(&o.topic) {
+                Some(c) => c,
+                None => {
+                    let c = ChannelBuilder::new(o.topic.clone())
+                        .message_encoding(o.kind.message_encoding())
+                        .schema(o.kind.schema())
+                        .build_raw()
+                        .with_context(|| format!("the channel {}", o.topic))?;
+                    scene_channels.entry(o.topic.clone()).or_insert(c)
+                }
+            };
+            channel.log_with_meta(&o.data, PartialMetadata::with_log_time(now));
+        }
+        Ok(Flow::Continue)
+    })?;
+    // Dropping the shutdown handle aborts the client tasks at once.
+    drop(server.stop());
+    Ok(())
+}
