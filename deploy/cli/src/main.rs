@@ -16,6 +16,7 @@ mod record_cmd;
 mod sim_cmd;
 mod study_cmd;
 mod systemd_cmd;
+mod view_cmd;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -91,6 +92,8 @@ enum Cmd {
     Record(record_cmd::RecordArgs),
     /// What an MCAP recording holds: duration, snakes, per-topic count, rate and gaps.
     Info(record_cmd::InfoArgs),
+    /// Serve every topic of a prefix and its scene live to Foxglove / Lichtblick (WebSocket).
+    View(view_cmd::ViewArgs),
     /// Run the simulator open loop and write the centroid path and bending angles (CSV, SVG).
     Sim(sim_cmd::SimArgs),
     /// Navigate a scenario in the simulator as real processes: plan, track, measure, draw.
@@ -244,6 +247,7 @@ fn run(cli: Cli) -> Result<()> {
         } => control_cmd::act(&live, ControlOp::Swap, &role, &implementation),
         Cmd::Record(a) => record_cmd::record(&a),
         Cmd::Info(a) => record_cmd::info(&a),
+        Cmd::View(a) => view_cmd::view(&a),
         Cmd::Sim(a) => sim_cmd::run(&a),
         Cmd::Study(s) => study_cmd::run(&s),
         Cmd::Plan(a) => plan_cmd::run(&a),
