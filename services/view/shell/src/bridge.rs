@@ -88,10 +88,16 @@ fn read_head(s: &mut TcpStream) -> io::Result<Option<(Vec<u8>, Vec<u8>)>> {
     }
 }
 
+/// Answers 400 and closes; what the client still sends is read and dropped for a moment (at
+/// most 64 KiB, 1 s), so that closing with unread bytes does not reset the connection before
+/// the client has read the answer.
 fn refuse(client: &mut TcpStream, why: &str, peer: &str) -> io::Result<()> {
     tracing::info!(%peer, why, "refused a viewer: 400");
     client.write_all(BAD_REQUEST)?;
-    client.shutdown(Shutdown::Both)
+    client.shutdown(Shutdown::Write)?;
+    client.set_read_timeout(Some(Duration::from_secs(1)))?;
+    let _ = io::copy(&mut client.take(64 * 1024), &mut io::sink());
+    Ok(())
 }
 
 fn connection(mut client: TcpStream, inner: SocketAddr, peer: &str) -> io::Result<()> {
