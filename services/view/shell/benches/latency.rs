@@ -54,7 +54,7 @@ fn publish(prefix: String, snakes: u16, stop: Arc<AtomicBool>, sent: Arc<AtomicU
     let markers: Vec<[f64; 2]> = (0..18).map(|i| [0.05 * i as f64, 0.5]).collect();
     let start = Instant::now();
     let mut due = [start; STREAMS.len()];
-    let mut seq = 0u64;
+    let mut seq = [0u64; STREAMS.len()];
     while !stop.load(Ordering::Relaxed) {
         let now = Instant::now();
         for (k, (_, period)) in STREAMS.iter().enumerate() {
@@ -62,7 +62,8 @@ fn publish(prefix: String, snakes: u16, stop: Arc<AtomicBool>, sent: Arc<AtomicU
                 continue;
             }
             due[k] += *period;
-            seq += 1;
+            seq[k] += 1;
+            let seq = seq[k];
             for s in 0..snakes as usize {
                 let snake = s as u16;
                 macro_rules! send {

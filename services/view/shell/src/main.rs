@@ -1,6 +1,6 @@
 //! The live view: every srs topic of a prefix, and the scene, to Foxglove over WebSocket.
 //!
-//! Services are discovered every 250 ms and tapped (plain subscribers: safe overflow, the
+//! Services are discovered every 250 ms (on a thread of its own) and tapped (plain subscribers: safe overflow, the
 //! publishers never wait), polled every millisecond at most. Each sample goes out raw on a channel
 //! named after its service, with the recorder's schema (ros2msg, `cdr`: the 4-byte header and the
 //! payload's exact bytes), and through the scene library to `srs/<snake>/scene`, `srs/health` and
@@ -44,6 +44,35 @@ struct Args {
 
 const DISCOVERY_PERIOD: Duration = Duration::from_millis(250);
 
+/// Lists the prefix's services every `DISCOVERY_PERIOD` (or 4 times as long as a listing took,
+/// whichever is longer: at most a fifth of a core) on a thread of its own and sends each new
+/// set: a listing of many services takes milliseconds (over 100 ms for 64 in a debug build), and
+/// on the polling loop it would hold every sample back that long and overflow the taps.
+fn discovery(prefix: String, tx: std::sync::mpsc::SyncSender<BTreeSet<TopicName>>) {
+    let cfg = match iox_config(&prefix) {
+        Ok(c) => c,
+        Err(e) => {
+            tracing::error!(error = %e, "discovery: the prefix's config");
+            return;
+        }
+    };
+    let mut last = BTreeSet::new();
+    loop {
+        let t0 = Instant::now();
+        match srs_runtime::discover(&cfg) {
+            Ok(found) if found != last => {
+                last = found.clone();
+                if tx.send(found).is_err() {
+                    return;
+                }
+            }
+            Ok(_) => {}
+            Err(e) => tracing::warn!(error = %e, "discovery"),
+        }
+        std::thread::sleep(DISCOVERY_PERIOD.max(4 * t0.elapsed()));
+    }
+}
+
 fn is_loopback(host: &str) -> bool {
     host == "localhost"
         || host
@@ -83,7 +112,11 @@ fn main() -> Result<()> {
         .spawn(move || bridge::serve(listener, inner))?;
 
     let shell = Shell::new("view", "foxglove", &args.common)?;
-    let cfg = iox_config(&args.common.prefix)?;
+    let (found_tx, found_rx) = std::sync::mpsc::sync_channel(1);
+    let prefix = args.common.prefix.clone();
+    std::thread::Builder::new()
+        .name("view-discover".into())
+        .spawn(move || discovery(prefix, found_tx))?;
     let node = open_node(
         &args.common.prefix,
         &format!("view.foxglove.{}.taps", args.common.snake),
@@ -95,13 +128,12 @@ fn main() -> Result<()> {
     let mut taps: HashMap<TopicName, (Arc<RawChannel>, Box<dyn Tap>)> = HashMap::new();
     let mut scene_channels: HashMap<String, Arc<RawChannel>> = HashMap::new();
     let mut scene = Scene::new();
-    let mut next_discovery = Instant::now();
     let mut buf = Vec::new();
     let mut outs = Vec::new();
+    let mut next_loss_check = Instant::now();
+    let mut reported_lost = 0;
     shell.run(|ctx| {
-        if ctx.now >= next_discovery {
-            next_discovery = ctx.now + DISCOVERY_PERIOD;
-            let found: BTreeSet<TopicName> = srs_runtime::discover(&cfg)?;
+        if let Ok(found) = found_rx.try_recv() {
             for name in found {
                 if taps.contains_key(&name) {
                     continue;
@@ -129,6 +161,16 @@ fn main() -> Result<()> {
             })?;
         }
         let now = srs_runtime::now_ns();
+        if ctx.now >= next_loss_check {
+            next_loss_check = ctx.now + Duration::from_secs(1);
+            let lost: u64 = taps.values().map(|(_, t)| t.stats().lost).sum();
+            if lost > reported_lost {
+                reported_lost = lost;
+                ctx.report_error(&anyhow::anyhow!(
+                    "the view's taps missed {lost} samples so far (it polls too slowly)"
+                ));
+            }
+        }
         outs.extend(scene.tick(now));
         for o in outs.drain(..) {
             let channel = match scene_channels.get(&o.topic) {
@@ -146,6 +188,13 @@ fn main() -> Result<()> {
         }
         Ok(Flow::Continue)
     })?;
+    let received: u64 = taps.values().map(|(_, t)| t.stats().received).sum();
+    tracing::info!(
+        services = taps.len(),
+        received,
+        missed = reported_lost,
+        "live view stopped"
+    );
     // Dropping the shutdown handle aborts the client tasks at once.
     drop(server.stop());
     Ok(())
