@@ -22,9 +22,9 @@
 //!
 //! Static entities (arena, obstacles, path, boxes, goal) are sent when they change and again
 //! every [`REFRESH_NS`], so a viewer that connects late, or seeks in a recording, has them; the
-//! track at most every [`TRACK_PERIOD_NS`]; body and pose with each sample. Input is never
-//! trusted: a wrong size is ignored, counts are clamped to the capacity, non-finite numbers are
-//! left out of the drawing.
+//! track at most every [`TRACK_PERIOD_NS`]; body and pose at most every [`MOVING_PERIOD_NS`].
+//! Input is never trusted: a wrong size is ignored, counts are clamped to the capacity,
+//! non-finite numbers are left out of the drawing.
 
 use foxglove::Encode;
 use foxglove::messages::{
@@ -49,6 +49,8 @@ pub const TRACK_POINTS: usize = 2000;
 pub const TRACK_STEP_M: f64 = 0.005;
 /// The track is sent at most this often, ns.
 pub const TRACK_PERIOD_NS: u64 = 200_000_000;
+/// The body and the pose are sent at most this often per snake, ns (30 Hz: mocap comes at 120).
+pub const MOVING_PERIOD_NS: u64 = 33_000_000;
 /// Static entities are sent again this often, ns.
 pub const REFRESH_NS: u64 = 1_000_000_000;
 /// Health is sent this often, ns.
@@ -149,6 +151,17 @@ struct Snake {
     track_dirty: bool,
     track_sent: u64,
     refreshed: u64,
+    body_sent: Option<u64>,
+    pose_sent: Option<u64>,
+}
+
+/// Whether something last sent at `last` is due again at `now`; marks it sent if so.
+fn due(last: &mut Option<u64>, now: u64, period: u64) -> bool {
+    if last.is_some_and(|l| now.saturating_sub(l) < period && now >= l) {
+        return false;
+    }
+    *last = Some(now);
+    true
 }
 
 #[derive(Debug, Clone)]
@@ -422,8 +435,11 @@ impl Scene {
                 let Some(m) = decode::<MocapFrame>(bytes) else {
                     return Vec::new();
                 };
-                if self.snake(snake).is_none() {
+                let Some(s) = self.snake(snake) else {
                     return Vec::new();
+                };
+                if !due(&mut s.body_sent, now, MOVING_PERIOD_NS) {
+                    return self.tick(now);
                 }
                 let mut body = entity("body", m.header.stamp_ns, snake);
                 let pts = m.markers();
@@ -466,6 +482,9 @@ impl Scene {
                     s.track.push_back([p.x, p.y]);
                     s.track_stamp = st.header.stamp_ns;
                     s.track_dirty = true;
+                }
+                if !due(&mut s.pose_sent, now, MOVING_PERIOD_NS) {
+                    return self.tick(now);
                 }
                 let mut e = entity("pose", st.header.stamp_ns, snake);
                 e.arrows

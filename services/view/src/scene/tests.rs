@@ -248,7 +248,7 @@ fn non_finite_empty_and_wrong_sized_inputs_draw_nothing_bad() {
     s.ingest(name(Topic::Mocap, 0), &bytes(&m), 0);
     m.n_markers = u16::MAX;
     m.markers[0] = [f64::NAN, f64::NEG_INFINITY];
-    let out = s.ingest(name(Topic::Mocap, 0), &bytes(&m), 0);
+    let out = s.ingest(name(Topic::Mocap, 0), &bytes(&m), MOVING_PERIOD_NS);
     assert_eq!(
         updates(&out)[0].1.entities[0].spheres.len(),
         MAX_MARKERS_DRAWN - 1
@@ -262,6 +262,31 @@ fn non_finite_empty_and_wrong_sized_inputs_draw_nothing_bad() {
 }
 
 const MAX_MARKERS_DRAWN: usize = srs_msgs::MAX_MARKERS;
+
+#[test]
+fn body_and_pose_are_sent_at_most_at_30_hz() {
+    let mut s = Scene::new();
+    let m = MocapFrame::new(0, &[[0.0, 0.0]]).unwrap();
+    let mut st = SnakeState::new(0, 8).unwrap();
+    st.pose_valid = 1;
+    let (mut bodies, mut poses) = (0, 0);
+    // one second of mocap at 120 Hz and state at 60 Hz
+    for i in 0..120u64 {
+        let now = i * 1_000_000_000 / 120;
+        bodies += entity_ids(&s.ingest(name(Topic::Mocap, 0), &bytes(&m), now))
+            .iter()
+            .filter(|e| *e == "body")
+            .count();
+        if i % 2 == 0 {
+            poses += entity_ids(&s.ingest(name(Topic::State, 0), &bytes(&st), now))
+                .iter()
+                .filter(|e| *e == "pose")
+                .count();
+        }
+    }
+    assert!((28..=31).contains(&bodies), "{bodies}");
+    assert!((28..=31).contains(&poses), "{poses}");
+}
 
 #[test]
 fn snakes_and_processes_are_bounded() {
