@@ -112,6 +112,8 @@ pub struct Recorder<W: Write + Seek> {
     order: Vec<String>,
     open_since: Option<u64>,
     buf: Vec<u8>,
+    /// Channels that are not srs services (see `add_extra_channel`): topic → (id, last seq).
+    extras: HashMap<String, (u16, u32)>,
 }
 
 impl<W: Write + Seek> Recorder<W> {
@@ -135,6 +137,7 @@ impl<W: Write + Seek> Recorder<W> {
             order: Vec::new(),
             open_since: None,
             buf: Vec::new(),
+            extras: HashMap::new(),
         })
     }
 
@@ -222,6 +225,55 @@ impl<W: Write + Seek> Recorder<W> {
         };
         self.tick(log_time)?;
         self.writer.write_to_known_channel(&header, &self.buf)?;
+        self.open_since.get_or_insert(log_time);
+        Ok(())
+    }
+
+    /// Adds a channel that is not an srs service, with its own message encoding and schema (the
+    /// live view's scene, health and log channels: protobuf or JSON), once per topic; write to it
+    /// with `record_extra`. Not in `stats` nor the `srs.recorder` record.
+    pub fn add_extra_channel(
+        &mut self,
+        topic: &str,
+        message_encoding: &str,
+        schema_name: &str,
+        schema_encoding: &str,
+        schema: &[u8],
+    ) -> Result<(), RecordError> {
+        if self.extras.contains_key(topic) || self.channels.contains_key(topic) {
+            return Ok(());
+        }
+        let schema = self
+            .writer
+            .add_schema(schema_name, schema_encoding, schema)?;
+        let id = self
+            .writer
+            .add_channel(schema, topic, message_encoding, &BTreeMap::new())?;
+        self.extras.insert(topic.to_owned(), (id, 0));
+        Ok(())
+    }
+
+    /// Writes one message of a channel `add_extra_channel` added (log and publish time `log_time`,
+    /// sequence 1, 2, … per channel).
+    pub fn record_extra(
+        &mut self,
+        topic: &str,
+        data: &[u8],
+        log_time: u64,
+    ) -> Result<(), RecordError> {
+        let (id, seq) = self
+            .extras
+            .get_mut(topic)
+            .ok_or_else(|| RecordError::UnknownService(topic.to_owned()))?;
+        *seq = seq.wrapping_add(1);
+        let header = MessageHeader {
+            channel_id: *id,
+            sequence: *seq,
+            log_time,
+            publish_time: log_time,
+        };
+        self.tick(log_time)?;
+        self.writer.write_to_known_channel(&header, data)?;
         self.open_since.get_or_insert(log_time);
         Ok(())
     }

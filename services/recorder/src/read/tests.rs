@@ -212,3 +212,53 @@ fn heartbeats_of_many_processes_are_numbered_per_pid() {
     let s = &info.channels["srs/heartbeat"].stats;
     assert_eq!((s.messages, s.gaps, s.lost, s.resets), (58, 1, 2, 0));
 }
+
+#[test]
+fn extra_channels_keep_their_encoding_schema_and_order() {
+    let mut r = Recorder::new(Cursor::new(Vec::new())).unwrap();
+    let schema = br#"{"type":"object"}"#;
+    r.add_extra_channel("srs/health", "json", "srs.Health", "jsonschema", schema)
+        .unwrap();
+    r.add_extra_channel("srs/health", "json", "srs.Health", "jsonschema", schema)
+        .unwrap();
+    telemetry_at(&mut r, 1, 5 * MS);
+    for i in 0..3u64 {
+        r.record_extra(
+            "srs/health",
+            format!("{{\"n\":{i}}}").as_bytes(),
+            (10 + i) * MS,
+        )
+        .unwrap();
+    }
+    assert!(matches!(
+        r.record_extra("srs/nothing", b"{}", 20 * MS),
+        Err(crate::RecordError::UnknownService(_))
+    ));
+    let (stats, w) = r.finish().unwrap();
+    assert_eq!(stats.len(), 1, "extra channels are not srs services");
+    let bytes = w.into_inner();
+    let msgs: Vec<_> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == "srs/health")
+        .collect();
+    assert_eq!(msgs.len(), 3);
+    let ch = &msgs[0].channel;
+    assert_eq!(ch.message_encoding, "json");
+    let sch = ch.schema.as_ref().unwrap();
+    assert_eq!(
+        (sch.name.as_str(), sch.encoding.as_str()),
+        ("srs.Health", "jsonschema")
+    );
+    assert_eq!(&sch.data[..], schema);
+    assert_eq!(
+        msgs.iter()
+            .map(|m| (m.sequence, m.log_time))
+            .collect::<Vec<_>>(),
+        [(1, 10 * MS), (2, 11 * MS), (3, 12 * MS)]
+    );
+    assert_eq!(&msgs[2].data[..], b"{\"n\":2}");
+    let info = inspect(&bytes).unwrap();
+    let h = &info.channels["srs/health"];
+    assert_eq!((h.stats.messages, h.stats.gaps, h.stats.resets), (3, 0, 0));
+}
