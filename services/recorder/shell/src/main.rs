@@ -9,7 +9,9 @@
 //! at least once a second). The file opens with the `srs.provenance` metadata record (`--meta`
 //! pairs and what the recorder knows itself: version, git revision, host, start time). A write
 //! that fails (a full disk) ends the recorder with an error naming the file, which keeps its
-//! last good chunk: nothing more is written to it.
+//! last good chunk: nothing more is written to it. Unless `--no-scene`, the live view's scene
+//! channels are written beside the raw ones (srs-view's `SceneRecording`), so a recording looks
+//! like the live view.
 
 mod out;
 
@@ -51,6 +53,9 @@ struct Args {
     /// Record only these snakes (comma separated); default all (the heartbeat always).
     #[arg(long, value_delimiter = ',')]
     snakes: Vec<u16>,
+    /// Leave out the live view's scene channels (srs/<snake>/scene, srs/health, srs/log).
+    #[arg(long)]
+    no_scene: bool,
 }
 
 /// The `srs.provenance` record: the `--meta` pairs and what the recorder knows itself.
@@ -161,6 +166,7 @@ fn main() -> Result<()> {
     let out = path.clone();
     // Set when a write failed: the file is given up as it is (no summary after a bad write).
     let mut write_failed = false;
+    let mut scene = (!args.no_scene).then(srs_view::SceneRecording::new);
     let ran = shell.run(|ctx| {
         while let Ok(found) = discovered.try_recv() {
             let found = match found {
@@ -187,15 +193,18 @@ fn main() -> Result<()> {
             }
         }
         let mut drained = 0u64;
-        for (service, t) in taps.values_mut() {
+        for (name, (service, t)) in taps.iter_mut() {
             let mut failed = None;
             t.drain(&mut |bytes, h| {
                 drained += 1;
+                let now = srs_runtime::now_ns();
                 if failed.is_none()
-                    && let Err(e) =
-                        rec.record(service, bytes, srs_runtime::now_ns(), h.stamp_ns, h.seq)
+                    && let Err(e) = rec.record(service, bytes, now, h.stamp_ns, h.seq)
                 {
                     failed = Some(e);
+                }
+                if let Some(s) = scene.as_mut() {
+                    s.sample(*name, bytes, now);
                 }
             })?;
             if let Some(e) = failed {
@@ -210,6 +219,14 @@ fn main() -> Result<()> {
         // idle, the loop sleeps the poll interval.
         if drained > 0 {
             ctx.wake_at(ctx.now);
+        }
+        if let Some(s) = scene.as_mut()
+            && let Err(e) = s.write(&mut rec, srs_runtime::now_ns())
+        {
+            write_failed = true;
+            return Err(
+                anyhow::Error::from(e).context(format!("recording the scene to {}", out.display()))
+            );
         }
         if let Err(e) = rec.tick(srs_runtime::now_ns()) {
             write_failed = true;
