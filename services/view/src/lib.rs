@@ -3,6 +3,7 @@
 //! the handshake rewriting of the WebSocket subprotocol bridge ([`handshake`]). No IPC, no
 //! sockets: the `srs-view` binary is in shell/.
 
+pub mod frames;
 pub mod handshake;
 pub mod scene;
 

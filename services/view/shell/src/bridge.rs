@@ -9,8 +9,10 @@
 //!
 //! Bounded: at most [`MAX_CONNECTIONS`] connections (one more is answered 503), a request head of
 //! at most `MAX_HEAD` bytes read within [`HANDSHAKE_TIMEOUT`] (else 400), and a peer that does
-//! not read what it is sent for [`WRITE_TIMEOUT`] is dropped.
+//! not read what it is sent for [`WRITE_TIMEOUT`] is dropped, and one that sends a message over
+//! 64 KiB (the view is read-only: clients only subscribe) is closed (`srs_view::frames`).
 
+use srs_view::frames::FrameGuard;
 use srs_view::handshake::{self, BAD_REQUEST, BUSY, MAX_HEAD, Mode};
 use std::io::{self, Read, Write};
 use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
@@ -100,6 +102,30 @@ fn refuse(client: &mut TcpStream, why: &str, peer: &str) -> io::Result<()> {
     Ok(())
 }
 
+/// Copies the client's bytes to the server as they come, until the client closes or sends what
+/// `guard` refuses (a message over 64 KiB, an unmasked or malformed frame).
+fn copy_guarded(
+    client: &mut TcpStream,
+    server: &mut TcpStream,
+    guard: &mut FrameGuard,
+) -> io::Result<u64> {
+    let mut buf = [0u8; 16 * 1024];
+    let mut total = 0;
+    loop {
+        let n = match client.read(&mut buf) {
+            Ok(0) => return Ok(total),
+            Ok(n) => n,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e),
+        };
+        guard
+            .feed(&buf[..n])
+            .map_err(|e| io::Error::other(format!("closed: {e}")))?;
+        server.write_all(&buf[..n])?;
+        total += n as u64;
+    }
+}
+
 fn connection(mut client: TcpStream, inner: SocketAddr, peer: &str) -> io::Result<()> {
     client.set_read_timeout(Some(HANDSHAKE_TIMEOUT))?;
     client.set_write_timeout(Some(HANDSHAKE_TIMEOUT))?;
@@ -125,7 +151,11 @@ fn connection(mut client: TcpStream, inner: SocketAddr, peer: &str) -> io::Resul
     server.set_nodelay(true)?;
     server.set_read_timeout(Some(HANDSHAKE_TIMEOUT))?;
     server.set_write_timeout(Some(WRITE_TIMEOUT))?;
+    let mut guard = FrameGuard::new();
     server.write_all(&request)?;
+    guard
+        .feed(&rest)
+        .map_err(|e| io::Error::other(format!("closed: {e}")))?;
     server.write_all(&rest)?;
     if mode == Mode::Legacy {
         let Some((head, rest)) = read_head(&mut server)? else {
@@ -149,7 +179,7 @@ fn connection(mut client: TcpStream, inner: SocketAddr, peer: &str) -> io::Resul
             let _ = s2.shutdown(Shutdown::Both);
             r
         })?;
-    let r = io::copy(&mut client, &mut server);
+    let r = copy_guarded(&mut client, &mut server, &mut guard);
     let _ = client.shutdown(Shutdown::Both);
     let _ = server.shutdown(Shutdown::Both);
     let back = back
