@@ -3,8 +3,9 @@
 //! app) and one only the legacy `foxglove.websocket.v1` (Lichtblick), each get their own
 //! subprotocol back, serverInfo and the advertised channels, subscribe to `srs/0/state`, and decode
 //! a message with the advertised ros2msg schema TEXT (parsed here, fields laid out with CDR
-//! alignment) to the published values. The scene channel is advertised as `foxglove.SceneUpdate`;
-//! a client offering an unknown subprotocol, or a malformed request, gets 400.
+//! alignment) to the published values. The scene channel is advertised as `foxglove.SceneUpdate`.
+//! A client offering an unknown subprotocol, or a malformed request, gets 400; one sending a
+//! message over 64 KiB is closed; a 33rd connection gets 503; the view serves on after all that.
 
 use serde_json::Value;
 use srs_e2e::*;
@@ -298,6 +299,39 @@ fn foxglove_and_lichtblick_clients_decode_live_topics() {
     let garbage = raw_status(port, b"\x00\xff\r\n\r\n");
     let huge = raw_status(port, &vec![b'A'; 20_000]);
 
+    // A client that sends a message over 64 KiB is closed (the view is read-only).
+    let big_closed = {
+        let stream = TcpStream::connect(("127.0.0.1", port)).unwrap();
+        stream
+            .set_read_timeout(Some(Duration::from_secs(10)))
+            .unwrap();
+        let mut req = format!("ws://127.0.0.1:{port}/")
+            .into_client_request()
+            .unwrap();
+        req.headers_mut()
+            .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+        let (mut ws, _) = tungstenite::client(req, stream).unwrap();
+        let _ = ws.send(Ws::Text("x".repeat(100_000).into()));
+        let end = Instant::now() + Duration::from_secs(10);
+        loop {
+            match ws.read() {
+                Ok(_) if Instant::now() < end => continue,
+                Ok(_) => break false,
+                Err(_) => break true,
+            }
+        }
+    };
+    // 32 connections at most: the 33rd is answered 503 while 32 sit idle in their handshake.
+    let idle: Vec<TcpStream> = (0..32)
+        .map(|_| TcpStream::connect(("127.0.0.1", port)).unwrap())
+        .collect();
+    std::thread::sleep(Duration::from_millis(300));
+    let busy = raw_status(port, upgrade("foxglove.sdk.v1").as_bytes());
+    drop(idle);
+    std::thread::sleep(Duration::from_millis(300));
+    // and the view still serves
+    let again = std::thread::spawn(move || client(port, "foxglove.websocket.v1")).join();
+
     let status = view.interrupt_and_wait(Duration::from_secs(10));
     stop.store(true, Ordering::Relaxed);
     publisher.join().unwrap();
@@ -309,5 +343,11 @@ fn foxglove_and_lichtblick_clients_decode_live_topics() {
     assert_eq!(unknown, "HTTP/1.1 400 Bad Request");
     assert_eq!(garbage, "HTTP/1.1 400 Bad Request");
     assert_eq!(huge, "HTTP/1.1 400 Bad Request");
+    assert!(
+        big_closed,
+        "a 100 kB client message did not close the connection"
+    );
+    assert_eq!(busy, "HTTP/1.1 503 Service Unavailable");
+    again.expect("a client after the attacks");
     assert!(status.is_some_and(|s| s.success()), "srs-view: {status:?}");
 }
