@@ -142,9 +142,10 @@ fn read_f64(body: &[u8], l: &HashMap<String, (usize, String, usize)>, path: &str
     }
 }
 
-/// Connects offering only `protocol`; checks the handshake, serverInfo, the advertisements, then
-/// decodes one state message with its advertised schema.
-fn client(port: u16, protocol: &str) {
+type Client = tungstenite::WebSocket<TcpStream>;
+
+/// A WebSocket client offering only `protocol`, and the server's answer.
+fn connect(port: u16, protocol: &str) -> (Client, tungstenite::handshake::client::Response) {
     let stream = TcpStream::connect(("127.0.0.1", port)).unwrap();
     stream
         .set_read_timeout(Some(Duration::from_secs(10)))
@@ -154,8 +155,13 @@ fn client(port: u16, protocol: &str) {
         .unwrap();
     req.headers_mut()
         .insert("Sec-WebSocket-Protocol", protocol.parse().unwrap());
-    let (mut ws, resp) = tungstenite::client(req, stream)
-        .unwrap_or_else(|e| panic!("{protocol}: handshake failed: {e}"));
+    tungstenite::client(req, stream).unwrap_or_else(|e| panic!("{protocol}: handshake failed: {e}"))
+}
+
+/// Connects offering only `protocol`; checks the handshake, serverInfo, the advertisements, then
+/// decodes one state message with its advertised schema.
+fn client(port: u16, protocol: &str) {
+    let (mut ws, resp) = connect(port, protocol);
     assert_eq!(
         resp.headers()["sec-websocket-protocol"],
         protocol,
@@ -301,16 +307,7 @@ fn foxglove_and_lichtblick_clients_decode_live_topics() {
 
     // A client that sends a message over 64 KiB is closed (the view is read-only).
     let big_closed = {
-        let stream = TcpStream::connect(("127.0.0.1", port)).unwrap();
-        stream
-            .set_read_timeout(Some(Duration::from_secs(10)))
-            .unwrap();
-        let mut req = format!("ws://127.0.0.1:{port}/")
-            .into_client_request()
-            .unwrap();
-        req.headers_mut()
-            .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
-        let (mut ws, _) = tungstenite::client(req, stream).unwrap();
+        let (mut ws, _) = connect(port, "foxglove.sdk.v1");
         let _ = ws.send(Ws::Text("x".repeat(100_000).into()));
         let end = Instant::now() + Duration::from_secs(10);
         loop {
