@@ -43,6 +43,9 @@ struct Args {
 }
 
 const DISCOVERY_PERIOD: Duration = Duration::from_millis(250);
+/// Services viewed at most (every topic of 200 snakes): a prefix holding more (a runaway or
+/// hostile publisher) costs the view no more than that.
+const MAX_TAPS: usize = 1800;
 
 /// Lists the prefix's services every `DISCOVERY_PERIOD` (or 4 times as long as a listing took,
 /// whichever is longer: at most a fifth of a core) on a thread of its own and sends each new
@@ -132,11 +135,21 @@ fn main() -> Result<()> {
     let mut outs = Vec::new();
     let mut next_loss_check = Instant::now();
     let mut reported_lost = 0;
+    let mut warned_full = false;
     shell.run(|ctx| {
         if let Ok(found) = found_rx.try_recv() {
             for name in found {
                 if taps.contains_key(&name) {
                     continue;
+                }
+                if taps.len() >= MAX_TAPS {
+                    if !warned_full {
+                        warned_full = true;
+                        ctx.report_error(&anyhow::anyhow!(
+                            "more than {MAX_TAPS} services in the prefix: the rest are not viewed"
+                        ));
+                    }
+                    break;
                 }
                 let opened = raw_channel(name).and_then(|c| Ok((c, open_tap(&node, name)?)));
                 match opened {
