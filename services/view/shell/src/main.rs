@@ -95,6 +95,15 @@ fn raw_channel(name: TopicName) -> Result<Arc<RawChannel>> {
 
 fn main() -> Result<()> {
     let mut args = Args::parse();
+    if std::env::var_os("RUST_LOG").is_none() {
+        // The foxglove server logs an ERROR line for each bad request of a client (a subscribe
+        // to an unknown channel, a reset connection): a client could flood the log with them.
+        // The bridge logs every connection itself. RUST_LOG set by the user wins.
+        // SAFETY: at the start of main, before any other thread exists.
+        unsafe {
+            std::env::set_var("RUST_LOG", "info,foxglove::websocket::connected_client=off");
+        }
+    }
     init_tracing(args.common.log_format);
     args.common.wait = WaitMode::Poll;
     args.common.poll_interval_us = args.common.poll_interval_us.min(1000);
