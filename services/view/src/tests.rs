@@ -62,3 +62,41 @@ fn a_recording_carries_the_scene_channels() {
             .any(|m| m.unwrap().channel.topic == "srs/0/world")
     );
 }
+
+#[test]
+fn the_layout_plots_fields_that_exist() {
+    let layout: serde_json::Value =
+        serde_json::from_str(include_str!("../../../deploy/foxglove/srs-layout.json")).unwrap();
+    let configs = layout["configById"].as_object().unwrap();
+    let mut checked = 0;
+    for (id, cfg) in configs {
+        for p in cfg["paths"].as_array().into_iter().flatten() {
+            let path = p["value"].as_str().unwrap();
+            let (topic, field) = path.split_once('.').unwrap();
+            let name = TopicName::parse(topic, 0).unwrap_or_else(|e| panic!("{id}: {path}: {e}"));
+            let (field, index) = field.split_once('[').unwrap();
+            let index: usize = index.trim_end_matches(']').parse().unwrap();
+            let leaf = def_of(name.topic)
+                .leaves()
+                .into_iter()
+                .find(|(p, _, _)| p == field)
+                .unwrap_or_else(|| panic!("{id}: {path}: no field {field}"));
+            match leaf.2 {
+                srs_recorder::schema::Ty::Array(_, n) => assert!(index < n, "{path}"),
+                t => panic!("{path}: {t:?} is not an array"),
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked >= 16, "{checked}");
+    for (id, topic) in [
+        ("3D!scene", "srs/0/scene"),
+        ("RosOut!log", scene::LOG_TOPIC),
+    ] {
+        let cfg = &configs[id];
+        let named = cfg["topics"].get(topic).is_some() || cfg["topicToRender"] == topic;
+        assert!(named, "{id} shows {topic}");
+    }
+    assert_eq!(configs["3D!scene"]["followTf"], scene::FRAME);
+    assert_eq!(configs["Table!health"]["topicPath"], "srs/health.processes");
+}
