@@ -48,10 +48,12 @@ const DISCOVERY_PERIOD: Duration = Duration::from_millis(250);
 const MAX_TAPS: usize = 1800;
 
 /// Lists the prefix's services every `DISCOVERY_PERIOD` (or 4 times as long as a listing took,
-/// whichever is longer: at most a fifth of a core) on a thread of its own and sends each new
-/// set: a listing of many services takes milliseconds (over 100 ms for 64 in a debug build), and
-/// on the polling loop it would hold every sample back that long and overflow the taps.
+/// whichever is longer: at most a fifth of a core) on a thread of its own and sends each listing
+/// (the loop opens what it does not view yet, and retries what failed to open): a listing of many
+/// services takes milliseconds (over 100 ms for 64 in a debug build), and on the polling loop it
+/// would hold every sample back that long and overflow the taps.
 fn discovery(prefix: String, tx: std::sync::mpsc::SyncSender<BTreeSet<TopicName>>) {
+    use std::sync::mpsc::TrySendError;
     let cfg = match iox_config(&prefix) {
         Ok(c) => c,
         Err(e) => {
@@ -59,17 +61,14 @@ fn discovery(prefix: String, tx: std::sync::mpsc::SyncSender<BTreeSet<TopicName>
             return;
         }
     };
-    let mut last = BTreeSet::new();
     loop {
         let t0 = Instant::now();
         match srs_runtime::discover(&cfg) {
-            Ok(found) if found != last => {
-                last = found.clone();
-                if tx.send(found).is_err() {
-                    return;
-                }
-            }
-            Ok(_) => {}
+            // Full: the loop has not taken the last listing yet; the next one will do.
+            Ok(found) => match tx.try_send(found) {
+                Ok(()) | Err(TrySendError::Full(_)) => {}
+                Err(TrySendError::Disconnected(_)) => return,
+            },
             Err(e) => tracing::warn!(error = %e, "discovery"),
         }
         std::thread::sleep(DISCOVERY_PERIOD.max(4 * t0.elapsed()));
@@ -145,10 +144,13 @@ fn main() -> Result<()> {
     let mut next_loss_check = Instant::now();
     let mut reported_lost = 0;
     let mut warned_full = false;
+    let mut failed: HashMap<TopicName, (Instant, u32)> = HashMap::new();
     shell.run(|ctx| {
         if let Ok(found) = found_rx.try_recv() {
             for name in found {
-                if taps.contains_key(&name) {
+                if taps.contains_key(&name)
+                    || failed.get(&name).is_some_and(|&(next, _)| ctx.now < next)
+                {
                     continue;
                 }
                 if taps.len() >= MAX_TAPS {
@@ -160,15 +162,27 @@ fn main() -> Result<()> {
                     }
                     break;
                 }
-                let opened = raw_channel(name).and_then(|c| Ok((c, open_tap(&node, name)?)));
+                // The tap first: a channel is advertised only for a service that opened.
+                let opened = open_tap(&node, name)
+                    .map_err(anyhow::Error::from)
+                    .and_then(|t| Ok((raw_channel(name)?, t)));
                 match opened {
                     Ok(t) => {
                         tracing::info!(service = %name.service_name(), "viewing");
+                        failed.remove(&name);
                         taps.insert(name, t);
                     }
-                    Err(e) => ctx.report_error(
-                        &e.context(format!("subscribing to {}", name.service_name())),
-                    ),
+                    Err(e) => {
+                        // Reported once; tried again after 1 s, 2 s, … up to a minute.
+                        let tries = failed.get(&name).map_or(0, |&(_, n)| n);
+                        let wait = Duration::from_secs(1 << tries.min(6));
+                        failed.insert(name, (ctx.now + wait, tries + 1));
+                        if tries == 0 {
+                            ctx.report_error(
+                                &e.context(format!("subscribing to {}", name.service_name())),
+                            );
+                        }
+                    }
                 }
             }
         }
