@@ -224,9 +224,10 @@ fn main() -> Result<()> {
             && let Err(e) = s.write(&mut rec, srs_runtime::now_ns())
         {
             write_failed = true;
-            return Err(
-                anyhow::Error::from(e).context(format!("recording the scene to {}", out.display()))
-            );
+            return Err(anyhow::Error::from(e).context(format!(
+                "recording to {} (the scene channels)",
+                out.display()
+            )));
         }
         if let Err(e) = rec.tick(srs_runtime::now_ns()) {
             write_failed = true;
