@@ -4,7 +4,9 @@
 //! No IPC: the `srs-recorder` binary is in shell/.
 
 pub mod provenance;
+pub mod diff;
 pub mod read;
+pub mod replay;
 pub mod schema;
 pub mod writer;
 

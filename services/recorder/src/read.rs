@@ -5,7 +5,7 @@ use mcap::records::Record;
 use mcap::{MessageStream, read::Options};
 use std::collections::BTreeMap;
 
-const MAGIC_LEN: usize = 8;
+pub(crate) const MAGIC_LEN: usize = 8;
 
 /// One channel as read from a file.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -47,6 +47,16 @@ impl FileInfo {
 /// The length of the prefix of `buf` made of complete top-level records, and, if shorter than
 /// `buf`, why the next one is not.
 fn complete_prefix(buf: &[u8]) -> (usize, Option<String>) {
+    walk_records(buf, &mut |_, _, _| {})
+}
+
+/// Walks the complete top-level records after the leading magic, calling `f(offset, op, body)`
+/// for each (the footer included); returns what [`complete_prefix`] does. `buf` must start
+/// with the magic.
+pub(crate) fn walk_records<'a>(
+    buf: &'a [u8],
+    f: &mut dyn FnMut(usize, u8, &'a [u8]),
+) -> (usize, Option<String>) {
     let mut at = MAGIC_LEN;
     loop {
         let rest = &buf[at.min(buf.len())..];
@@ -70,6 +80,7 @@ fn complete_prefix(buf: &[u8]) -> (usize, Option<String>) {
                 )),
             );
         }
+        f(at, op, &rest[9..9 + len as usize]);
         at += 9 + len as usize;
         if op == mcap::records::op::FOOTER {
             let tail = &buf[at..];
@@ -152,4 +163,4 @@ pub fn inspect(buf: &[u8]) -> Result<FileInfo, mcap::McapError> {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

@@ -6,14 +6,14 @@ use std::cell::RefCell;
 use std::io::{Cursor, Seek, SeekFrom, Write};
 use std::rc::Rc;
 
-const MS: u64 = 1_000_000;
+pub(crate) const MS: u64 = 1_000_000;
 
-fn bytes_of<T: Message>(m: &T) -> Vec<u8> {
+pub(crate) fn bytes_of<T: Message>(m: &T) -> Vec<u8> {
     // SAFETY: the payloads are #[repr(C)] plain data with explicit padding, zero-initialised.
     unsafe { core::slice::from_raw_parts((m as *const T).cast::<u8>(), size_of::<T>()) }.to_vec()
 }
 
-fn telemetry(seq: u64) -> Vec<u8> {
+pub(crate) fn telemetry(seq: u64) -> Vec<u8> {
     let mut t = Telemetry::new(0, 4).unwrap();
     t.header.seq = seq;
     t.header.stamp_ns = seq * 10 * MS;
@@ -28,7 +28,7 @@ fn telemetry_at<W: Write + Seek>(r: &mut Recorder<W>, seq: u64, t: u64) {
         .unwrap();
 }
 
-fn state(seq: u64) -> Vec<u8> {
+pub(crate) fn state(seq: u64) -> Vec<u8> {
     let mut s = SnakeState::new(0, 4).unwrap();
     s.header.seq = seq;
     s.pose.theta = -(seq as f64);
