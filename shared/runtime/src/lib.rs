@@ -23,6 +23,7 @@ mod clock;
 mod error;
 mod ports;
 mod prefix;
+mod raw_pub;
 mod rundir;
 mod shell;
 mod tap;
@@ -35,6 +36,7 @@ pub use clock::now_ns;
 pub use error::{FileUse, IoxOpenError, OpenError, ReceiveError, SendError};
 pub use ports::{Pub, Received, Sub, SubStats, iox_config, open_event, open_node, open_pubsub};
 pub use prefix::{MAX_PREFIX_LEN, PrefixError, parse_prefix, validate_prefix};
+pub use raw_pub::{RawPub, RawSendError, live_publishers, open_raw_pub};
 pub use rundir::{
     LOCK_FILE, MAX_FILE_SIZE, PrefixLock, RunDir, RunDirError, run_base, run_dir_path,
     this_command, utc,
