@@ -13,6 +13,7 @@ mod outfile;
 mod pid_study_cmd;
 mod plan_cmd;
 mod record_cmd;
+mod replay_cmd;
 mod sim_cmd;
 mod study_cmd;
 mod systemd_cmd;
@@ -20,7 +21,9 @@ mod view_cmd;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use outcome::{CHAOS_EXIT, LOADTEST_EXIT, NAVIGATE_EXIT, OTHER_EXIT, STUDY_EXIT, positive};
+use outcome::{
+    CHAOS_EXIT, LOADTEST_EXIT, NAVIGATE_EXIT, OTHER_EXIT, REPLAY_EXIT, STUDY_EXIT, positive,
+};
 use srs_runtime::msgs::ControlOp;
 use srs_runtime::{CommonArgs, init_tracing};
 use srs_supervisor::{Launcher, LauncherOptions, Pipeline};
@@ -94,6 +97,9 @@ enum Cmd {
     Info(record_cmd::InfoArgs),
     /// Serve every topic of a prefix and its scene live to Foxglove / Lichtblick (WebSocket).
     View(view_cmd::ViewArgs),
+    /// Republish a recording into a prefix; `--replace` roles run live, `--diff` compares them.
+    #[command(after_help = REPLAY_EXIT)]
+    Replay(replay_cmd::ReplayArgs),
     /// Run the simulator open loop and write the centroid path and bending angles (CSV, SVG).
     Sim(sim_cmd::SimArgs),
     /// Navigate a scenario in the simulator as real processes: plan, track, measure, draw.
@@ -248,6 +254,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Record(a) => record_cmd::record(&a),
         Cmd::Info(a) => record_cmd::info(&a),
         Cmd::View(a) => view_cmd::view(&a),
+        Cmd::Replay(a) => replay_cmd::run(&a),
         Cmd::Sim(a) => sim_cmd::run(&a),
         Cmd::Study(s) => study_cmd::run(&s),
         Cmd::Plan(a) => plan_cmd::run(&a),

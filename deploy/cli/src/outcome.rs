@@ -77,6 +77,14 @@ pub const STUDY_EXIT: &str = exit_help!(
     "not used"
 );
 
+pub const REPLAY_EXIT: &str = exit_help!(
+    "replayed; with --diff: every replaced topic's live outputs equal the recorded ones (count and \
+     every compared field). 4 also: refused, a live producer of a topic replay would publish \
+     already runs in the prefix (named)",
+    "--diff: a replaced topic differs (the table says where first and by how much)",
+    "not used"
+);
+
 /// Every other command: 0 done, 2 usage, 4 error.
 pub const OTHER_EXIT: &str = "Exit codes (docs/exit-codes.md): 0 done, 2 usage, 4 error \
      (bad input, a file that could not be read or written, IPC), 130 interrupted";

@@ -9,3 +9,4 @@ pub mod loadtest;
 pub mod navigate;
 pub mod ps;
 pub mod recording;
+pub mod replay;

@@ -367,20 +367,34 @@ pub fn due_after_ns(first_log_ns: u64, log_ns: u64, speed: f64) -> Option<u64> {
     })
 }
 
-/// The byte offset of `header.seq` in every payload (the header comes first).
-pub fn seq_offset(topic: Topic) -> Option<usize> {
+/// The byte offset of a header field (`header.seq`) in a topic's payload.
+fn header_offset(topic: Topic, field: &str) -> Option<usize> {
     def_of(topic)
         .leaves()
         .into_iter()
-        .find(|(p, _, _)| p == "header.seq")
+        .find(|(p, _, _)| p == field)
         .map(|(_, o, _)| o)
+}
+
+/// The byte offset of `header.seq` in every payload (the header comes first).
+pub fn seq_offset(topic: Topic) -> Option<usize> {
+    header_offset(topic, "header.seq")
+}
+
+fn header_u64(topic: Topic, field: &str, bytes: &[u8]) -> u64 {
+    header_offset(topic, field)
+        .and_then(|o| bytes.get(o..o + 8))
+        .map_or(0, |b| u64::from_le_bytes(b.try_into().unwrap_or_default()))
 }
 
 /// The header seq of a payload's bytes (0 if they are too short).
 pub fn seq_of(topic: Topic, bytes: &[u8]) -> u64 {
-    seq_offset(topic)
-        .and_then(|o| bytes.get(o..o + 8))
-        .map_or(0, |b| u64::from_le_bytes(b.try_into().unwrap_or_default()))
+    header_u64(topic, "header.seq", bytes)
+}
+
+/// The header stamp of a payload's bytes, ns (0 if they are too short).
+pub fn stamp_of(topic: Topic, bytes: &[u8]) -> u64 {
+    header_u64(topic, "header.stamp_ns", bytes)
 }
 
 /// Adds `add` to the header seq in `bytes` (for `--loop`: each pass numbers on upward, so a
@@ -393,6 +407,9 @@ pub fn add_to_seq(topic: Topic, bytes: &mut [u8], add: u64) {
         b.copy_from_slice(&seq.wrapping_add(add).to_le_bytes());
     }
 }
+
+mod order;
+pub use order::{CAUSAL_WINDOW_NS, PASS_GAP_NS, causal_order};
 
 #[cfg(test)]
 mod tests;

@@ -29,7 +29,16 @@ pub trait RawPub {
     fn name(&self) -> TopicName;
     /// Publishes `bytes` (exactly the payload's size) as they are, then notifies the event
     /// service of the topic.
-    fn send(&mut self, bytes: &[u8]) -> Result<(), RawSendError>;
+    fn send(&mut self, bytes: &[u8]) -> Result<(), RawSendError> {
+        self.send_quiet(bytes)?;
+        self.notify()
+    }
+    /// Publishes without waking anyone: a subscriber in `--wait event` sees the sample on its
+    /// next wake-up. Several samples sent so, then notified, reach it together (as the samples of
+    /// one tick of a source do).
+    fn send_quiet(&mut self, bytes: &[u8]) -> Result<(), RawSendError>;
+    /// Wakes the topic's event subscribers.
+    fn notify(&mut self) -> Result<(), RawSendError>;
     /// Subscribers connected to the service now (this publisher's own view).
     fn subscribers(&self) -> usize;
 }
@@ -46,7 +55,7 @@ impl<M: Message> RawPub for Typed<M> {
         self.name
     }
 
-    fn send(&mut self, bytes: &[u8]) -> Result<(), RawSendError> {
+    fn send_quiet(&mut self, bytes: &[u8]) -> Result<(), RawSendError> {
         if bytes.len() != size_of::<M>() {
             return Err(RawSendError::WrongSize {
                 service: self.name.service_name(),
@@ -74,6 +83,11 @@ impl<M: Message> RawPub for Typed<M> {
         sample
             .send()
             .map_err(|cause| SendError::Send { topic, cause })?;
+        Ok(())
+    }
+
+    fn notify(&mut self) -> Result<(), RawSendError> {
+        let topic = M::TOPIC;
         self.notifier
             .notify()
             .map_err(|cause| SendError::Notify { topic, cause })?;

@@ -151,7 +151,7 @@ fn request(a: &LoadArgs) -> Result<Request> {
 /// A flag raised by SIGINT/SIGTERM. iceoryx2 installs its handlers for every non-fatal signal
 /// on its first signal check and would replace one registered earlier, so that check comes
 /// first (a WaitSet with nothing attached: no shared memory) and ours is chained behind it.
-fn interrupt_flag() -> Result<Arc<AtomicBool>> {
+pub(crate) fn interrupt_flag() -> Result<Arc<AtomicBool>> {
     use iceoryx2::prelude::*;
     let ws = WaitSetBuilder::new()
         .create::<ipc::Service>()

@@ -241,3 +241,66 @@ proptest! {
         let _ = open(&file);
     }
 }
+
+fn sample(topic: &str, log_ms: u64, stamp: u64) -> Sample {
+    let name = TopicName::parse(topic, 0).unwrap();
+    let mut bytes = vec![0u8; def_of(name.topic).cdr_size()];
+    bytes[16..24].copy_from_slice(&stamp.to_le_bytes());
+    Sample {
+        name,
+        log_ns: log_ms * 100_000, // 0.1 ms units
+        publish_ns: stamp,
+        bytes,
+    }
+}
+
+fn order_of(samples: &[Sample]) -> Vec<String> {
+    let refs: Vec<&Sample> = samples.iter().collect();
+    let held = |i: usize| refs[i].name.topic == Topic::State;
+    let input = |i: usize| matches!(refs[i].name.topic, Topic::Telemetry | Topic::Mocap);
+    causal_order(&refs, &held, &input)
+        .into_iter()
+        .map(|i| {
+            let s = refs[i];
+            format!("{}{}", &s.name.topic.as_str()[..1], s.publish_ns)
+        })
+        .collect()
+}
+
+#[test]
+fn an_output_goes_after_the_input_of_its_stamp() {
+    // one recorder pass (0.1 ms apart): state logged before the telemetry it came from
+    let s = [
+        sample("srs/0/mocap", 10, 1),
+        sample("srs/0/state", 11, 1),
+        sample("srs/0/telemetry", 12, 1),
+        sample("srs/0/mocap", 100, 2),
+    ];
+    assert_eq!(order_of(&s), ["m1", "t1", "s1", "m2"]);
+}
+
+#[test]
+fn inputs_are_merged_by_stamp_each_service_in_its_order() {
+    // a stalled recorder read telemetry 1 before mocap 1, and mocap 2 in the same pass
+    let s = [
+        sample("srs/0/telemetry", 10, 1),
+        sample("srs/0/mocap", 11, 1),
+        sample("srs/0/mocap", 12, 2),
+        sample("srs/0/state", 13, 1),
+        sample("srs/0/command", 14, 900),
+    ];
+    assert_eq!(order_of(&s), ["t1", "m1", "s1", "m2", "c900"]);
+}
+
+#[test]
+fn an_output_goes_after_the_inputs_of_earlier_recorder_passes() {
+    // mocap 2 was logged 3 ms before the state: published before it, so the role had it
+    let s = [
+        sample("srs/0/mocap", 10, 1),
+        sample("srs/0/telemetry", 11, 1),
+        sample("srs/0/mocap", 50, 2),
+        sample("srs/0/state", 80, 1),
+        sample("srs/0/mocap", 200, 3),
+    ];
+    assert_eq!(order_of(&s), ["m1", "t1", "m2", "s1", "m3"]);
+}
