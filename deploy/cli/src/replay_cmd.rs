@@ -142,6 +142,8 @@ pub fn run(a: &ReplayArgs) -> Result<()> {
         bar.set_position(done);
     });
     bar.finish_and_clear();
+    // Its node and ports are gone: the prefix's management segment too, if nobody else is left.
+    srs_runtime::cleanup_prefix(&a.prefix);
     let report = report?;
     eprintln!(
         "srs replay: {} samples sent in {} pass(es), {} held back, {:.2} s",

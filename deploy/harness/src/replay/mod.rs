@@ -161,7 +161,7 @@ pub fn replay(
         e.1 = e.1.max(q);
     }
     let lockstep = o.speed == 0.0 && live.is_some();
-    let total = selected.len() as u64 * if o.looped { u64::MAX } else { 1 };
+    let total = selected.len() as u64;
     let first_log = selected.iter().map(|s| s.log_ns).min().unwrap_or(0);
     let mut expected: BTreeMap<TopicName, usize> = BTreeMap::new();
     // Outputs the live roles never gave (after a stall), so later waits do not stall again.
