@@ -173,3 +173,85 @@ impl Drop for Live {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn replaced(toml: &str, names: &[&str], snake: u16) -> Replaced {
+        let dir = std::env::temp_dir().join(format!(
+            "srs-replay-roles-{}-{}",
+            std::process::id(),
+            names.join("-")
+        ));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(format!("{}.toml", names.join("-")));
+        std::fs::write(&path, toml).unwrap();
+        let names: Vec<String> = names.iter().map(|s| s.to_string()).collect();
+        let r = Replaced::load(&path, &names, snake);
+        std::fs::remove_dir_all(&dir).ok();
+        r.unwrap()
+    }
+
+    const SIM: &str = r#"
+name = "sim"
+external = ["steering"]
+[[role]]
+name = "link"
+binary = "srs-sim"
+publishes = ["telemetry", "mocap"]
+subscribes = ["command"]
+[[role]]
+name = "sensing"
+binary = "srs-sensing"
+publishes = ["state"]
+subscribes = ["telemetry", "mocap"]
+depends_on = ["link"]
+[[role]]
+name = "controller"
+binary = "srs-ilc"
+publishes = ["command"]
+subscribes = ["state", "steering", "command"]
+depends_on = ["sensing"]
+"#;
+
+    #[test]
+    fn a_replaced_role_holds_back_what_it_publishes_for_its_snake() {
+        let r = replaced(SIM, &["sensing"], 2);
+        let n = |s: &str| TopicName::parse(s, 0).unwrap();
+        assert!(r.produces(&n("srs/2/state")));
+        assert!(!r.produces(&n("srs/0/state")));
+        assert!(!r.produces(&n("srs/2/telemetry")));
+        assert!(r.consumes(&n("srs/2/mocap")));
+        let p = r.sub_pipeline();
+        assert_eq!(p.roles.len(), 1);
+        assert!(
+            p.roles[0].depends_on.is_empty(),
+            "link is not replayed live"
+        );
+        assert_eq!(p.external, ["mocap", "telemetry"]);
+    }
+
+    #[test]
+    fn two_replaced_roles_keep_their_order_and_feed_each_other() {
+        let r = replaced(SIM, &["sensing", "controller"], 0);
+        let p = r.sub_pipeline();
+        assert_eq!(p.roles[1].depends_on, ["sensing"]);
+        assert_eq!(p.external, ["mocap", "steering", "telemetry"]);
+    }
+
+    #[test]
+    fn an_unknown_role_is_named() {
+        let dir = std::env::temp_dir().join(format!("srs-replay-unknown-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("p.toml");
+        std::fs::write(&path, SIM).unwrap();
+        let e = Replaced::load(&path, &["tracker".into()], 0).unwrap_err();
+        std::fs::remove_dir_all(&dir).ok();
+        let e = e.to_string();
+        assert!(
+            e.contains("no role \"tracker\"") && e.contains("link, sensing, controller"),
+            "{e}"
+        );
+    }
+}
