@@ -11,7 +11,7 @@
 
 use iceoryx2::prelude::*;
 use srs_e2e::*;
-use srs_msgs::{Message, MocapFrame, Telemetry};
+use srs_msgs::{Message, MocapFrame, SnakeState, Telemetry};
 use srs_recorder::replay::{Recording, open};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
@@ -60,14 +60,16 @@ fn record(dir: &Path, prefix: &str, out: &Path) {
                 .arg(out),
         ),
     );
-    // sensing and the recorder's taps on telemetry and mocap
+    // sensing's and the recorder's taps on telemetry and mocap, and the recorder's on state
     let tapped = || {
-        (subscribers::<Telemetry>(prefix) >= 2 && subscribers::<MocapFrame>(prefix) >= 2)
+        (subscribers::<Telemetry>(prefix) >= 2
+            && subscribers::<MocapFrame>(prefix) >= 2
+            && subscribers::<SnakeState>(prefix) >= 1)
             .then_some(())
     };
     assert!(
         wait_for(Duration::from_secs(20), tapped).is_some(),
-        "the recorder never tapped telemetry and mocap"
+        "the recorder never tapped telemetry, mocap and state"
     );
     let pipeline = PipelineBuilder::new("replay-rec")
         .external(&["steering", "state"])
@@ -115,6 +117,22 @@ fn replay(args: &[&str]) -> Output {
         Command::new(bin("srs")).arg("replay").args(args),
         Duration::from_secs(120),
     )
+}
+
+/// `srs replay FILE --prefix P --replace sensing --pipeline PIPELINE --speed 0 --diff EXTRA…`.
+fn through_sensing(file: &str, prefix: &str, pipeline: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        file,
+        "--prefix",
+        prefix,
+        "--replace",
+        "sensing",
+        "--pipeline",
+    ];
+    args.push(pipeline.to_str().unwrap());
+    args.extend(["--speed", "0", "--diff"]);
+    args.extend(extra);
+    replay(&args)
 }
 
 fn sensing_pipeline(dir: &Path, name: &str, config: &str) -> PathBuf {
@@ -182,6 +200,15 @@ fn replay_echo_replace_diff_refuse_and_bad_files() {
         let c = &info.channels[&format!("srs/0/{t}")];
         assert!(c.stats.messages >= 10, "{t}: {:?}", c.stats);
         assert_eq!((c.stats.gaps, c.stats.lost), (0, 0), "{t}: {:?}", c.stats);
+    }
+    // ... from the first sample of each (a missed first one is no gap)
+    for t in [
+        srs_msgs::Topic::Telemetry,
+        srs_msgs::Topic::Mocap,
+        srs_msgs::Topic::State,
+    ] {
+        let first = rec.samples.iter().find(|s| s.name.topic == t).unwrap();
+        assert_eq!(srs_recorder::replay::seq_of(t, &first.bytes), 1, "{t}");
     }
     let f = file.to_str().unwrap();
 
@@ -253,20 +280,7 @@ fn replay_echo_replace_diff_refuse_and_bad_files() {
         let p = guard.prefix.as_str();
         let same = sensing_pipeline(&dir, "sensing-same", &deploy_file("config/sensing.toml"));
         let out = dir.join("diff");
-        let o = replay(&[
-            f,
-            "--prefix",
-            p,
-            "--replace",
-            "sensing",
-            "--pipeline",
-            same.to_str().unwrap(),
-            "--speed",
-            "0",
-            "--diff",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let o = through_sensing(f, p, &same, &["--out", out.to_str().unwrap()]);
         assert_eq!(o.status.code(), Some(0), "{}", text(&o));
         let table = String::from_utf8_lossy(&o.stdout);
         assert!(table.contains("none (identical)"), "{table}");
@@ -279,21 +293,34 @@ fn replay_echo_replace_diff_refuse_and_bad_files() {
         assert!(state["first"].is_null(), "{v}");
         assert_eq!(state["live"], state["recorded"]);
 
+        // a sensing already running there (on the recorded clock) is the replaced role itself
+        let mut running = Proc::spawn(
+            "srs-sensing",
+            quiet(
+                Command::new(bin("srs-sensing"))
+                    .args(["--prefix", p, "--clock", "source", "--config"])
+                    .arg(deploy_file("config/sensing.toml")),
+            ),
+        );
+        let up = || {
+            let node = srs_runtime::open_node(p, "e2e-probe").unwrap();
+            let s = srs_runtime::open_pubsub::<SnakeState>(&node, 0).unwrap();
+            (s.dynamic_config().number_of_publishers() > 0).then_some(())
+        };
+        assert!(
+            wait_for(Duration::from_secs(20), up).is_some(),
+            "sensing never came up"
+        );
+        let o = through_sensing(f, p, &same, &[]);
+        assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("already ran in the prefix"), "{err}");
+        running.interrupt_and_wait(Duration::from_secs(10));
+
         let cfg = dir.join("other-window.toml");
         std::fs::write(&cfg, "default_window = 0.3\n").unwrap();
         let other = sensing_pipeline(&dir, "sensing-other", cfg.to_str().unwrap());
-        let o = replay(&[
-            f,
-            "--prefix",
-            p,
-            "--replace",
-            "sensing",
-            "--pipeline",
-            other.to_str().unwrap(),
-            "--speed",
-            "0",
-            "--diff",
-        ]);
+        let o = through_sensing(f, p, &other, &[]);
         assert_eq!(o.status.code(), Some(1), "{}", text(&o));
         let table = String::from_utf8_lossy(&o.stdout);
         assert!(

@@ -19,8 +19,8 @@ use std::time::Duration;
 pub struct ReplayArgs {
     /// An MCAP file written by `srs record` (a file cut short replays as far as it goes).
     pub file: PathBuf,
-    /// iceoryx2 prefix to publish into (a fresh one, or one whose producers of the recorded
-    /// topics are `--replace`d).
+    /// iceoryx2 prefix to publish into: refused where a live producer of a topic replay
+    /// publishes runs (the replaced roles' own, when they all run there already, are used).
     #[arg(long, default_value = "srs_", env = "SRS_PREFIX", value_parser = srs_runtime::parse_prefix)]
     pub prefix: String,
     /// Times real time (log time); 0: as fast as the replaced roles take them, in lockstep
@@ -149,6 +149,11 @@ pub fn run(a: &ReplayArgs) -> Result<()> {
         "srs replay: {} samples sent in {} pass(es), {} held back, {:.2} s",
         report.sent, report.passes, report.held, report.seconds
     );
+    if report.adopted {
+        eprintln!(
+            "srs replay: the replaced roles already ran in the prefix: replayed through them"
+        );
+    }
     for s in &report.stalls {
         eprintln!("srs replay: stall {s}");
     }

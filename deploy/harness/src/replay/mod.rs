@@ -80,6 +80,8 @@ pub struct Report {
     pub diffs: Vec<TopicDiff>,
     pub interrupted: bool,
     pub seconds: f64,
+    /// The replaced roles were running in the prefix already: replay used them.
+    pub adopted: bool,
 }
 
 /// Replays `rec` as `o` says until done or `stop`; `progress(done, total)` now and then.
@@ -116,17 +118,20 @@ pub fn replay(
         .into_iter()
         .partition(|n| o.replace.as_ref().is_some_and(|r| r.produces(n)));
     let node = open_node(&o.prefix, "srs-replay")?;
-    // Refuse before publishing anything: a live producer of a topic replay sends (or of one a
-    // replaced role is to send) would interleave with it.
-    for n in pub_names.iter().chain(&held_names) {
-        let publishers = live_publishers(&node, *n)?;
-        if publishers > 0 {
-            return Err(Refused {
-                service: n.service_name(),
-                prefix: o.prefix.clone(),
-                publishers,
-            }
-            .into());
+    // Refuse before publishing anything: a live producer of a topic replay sends would
+    // interleave with it. The replaced roles' topics: when every one of them already has a live
+    // producer, those are the replaced roles (adopted, not started); when only some do, refused.
+    for n in &pub_names {
+        refuse_if_produced(&node, n, &o.prefix)?;
+    }
+    let mut producing = 0;
+    for n in &held_names {
+        producing += usize::from(live_publishers(&node, *n)? > 0);
+    }
+    let adopt = !held_names.is_empty() && producing == held_names.len();
+    if !adopt {
+        for n in &held_names {
+            refuse_if_produced(&node, n, &o.prefix)?;
         }
     }
     let mut taps = Taps {
@@ -141,15 +146,16 @@ pub fn replay(
         pubs.insert(*n, open_raw_pub(&node, *n)?);
     }
     let live = match &o.replace {
-        Some(r) => {
+        Some(r) if !adopt => {
             let live = Live::start(r, &o.prefix, o.bin_dirs.clone())?;
             wait_ready(&node, &held_names, &live, o.ready_timeout, stop)?;
             Some(live)
         }
-        None => None,
+        _ => None,
     };
     let mut report = Report {
         held: selected.iter().filter(|s| held(s)).count() as u64,
+        adopted: adopt,
         ..Report::default()
     };
     // Per service: how far each pass numbers on.
@@ -160,7 +166,8 @@ pub fn replay(
         e.0 = e.0.min(q);
         e.1 = e.1.max(q);
     }
-    let lockstep = o.speed == 0.0 && live.is_some();
+    let replacing = o.replace.is_some();
+    let lockstep = o.speed == 0.0 && replacing;
     let total = selected.len() as u64;
     let first_log = selected.iter().map(|s| s.log_ns).min().unwrap_or(0);
     let mut expected: BTreeMap<TopicName, usize> = BTreeMap::new();
@@ -253,7 +260,7 @@ pub fn replay(
         }
     }
     progress(done, total);
-    if live.is_some() && !report.interrupted {
+    if replacing && !report.interrupted {
         // The outputs of the last inputs.
         if let Some(w) = wait_outputs(&mut taps, &expected, &mut missing, o.stall, stop)? {
             report.stalls.push(format!("after the last input: {w}"));
@@ -286,6 +293,23 @@ pub fn replay(
     }
     report.seconds = started.elapsed().as_secs_f64();
     Ok(report)
+}
+
+fn refuse_if_produced(
+    node: &iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+    n: &TopicName,
+    prefix: &str,
+) -> Result<()> {
+    let publishers = live_publishers(node, *n)?;
+    if publishers > 0 {
+        return Err(Refused {
+            service: n.service_name(),
+            prefix: prefix.to_owned(),
+            publishers,
+        }
+        .into());
+    }
+    Ok(())
 }
 
 /// Checks the options against each other before anything runs.
