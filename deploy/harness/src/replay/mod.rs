@@ -117,6 +117,27 @@ pub fn replay(
     let (held_names, pub_names): (Vec<TopicName>, Vec<TopicName>) = out_names
         .into_iter()
         .partition(|n| o.replace.as_ref().is_some_and(|r| r.produces(n)));
+    if let Some(r) = &o.replace {
+        if held_names.is_empty() {
+            let roles: Vec<&str> = r.roles.iter().map(|r| r.name.as_str()).collect();
+            bail!(
+                "--replace {}: the selection holds none of the topics they publish, so there is \
+                 nothing to hold back or compare",
+                roles.join(",")
+            );
+        }
+        for f in &o.diff_ignore {
+            let known = held_names.iter().any(|n| {
+                srs_recorder::schema::def_of(n.topic)
+                    .leaves()
+                    .iter()
+                    .any(|(p, _, _)| p == f)
+            });
+            if !known {
+                bail!("--diff-ignore {f}: no such field in the replaced topics (e.g. pose.x)");
+            }
+        }
+    }
     let node = open_node(&o.prefix, "srs-replay")?;
     // Refuse before publishing anything: a live producer of a topic replay sends would
     // interleave with it. The replaced roles' topics: when every one of them already has a live
