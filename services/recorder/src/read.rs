@@ -1,9 +1,9 @@
 //! Reading a recording back, whole or cut short (`srs info`).
 
 use crate::writer::{CDR_HEADER, ChannelStats, RECORDER_METADATA};
+use mcap::read::Options;
 use mcap::records::Record;
-use mcap::{MessageStream, read::Options};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 pub(crate) const MAGIC_LEN: usize = 8;
 
@@ -121,43 +121,56 @@ pub fn inspect(buf: &[u8]) -> Result<FileInfo, mcap::McapError> {
         }
     }
     let mut first = true;
-    for m in MessageStream::new_with_options(prefix, Options::IgnoreEndMagic.into())? {
-        let m = match m {
-            Ok(m) => m,
-            Err(e) => {
-                info.stopped.get_or_insert((end as u64, e.to_string()));
-                break;
+    // Not mcap's MessageStream: it allocates what a corrupt chunk claims, and aborts.
+    let mut declared: HashMap<u16, mcap::records::Channel> = HashMap::new();
+    let mut bad = None;
+    let mut on_record = |_at: usize, r: Record<'_>| {
+        let (header, data) = match r {
+            Record::Channel(c) => {
+                declared.entry(c.id).or_insert(c);
+                return;
             }
+            Record::Message { header, data } => (header, data),
+            _ => return,
+        };
+        let Some(channel) = declared.get(&header.channel_id) else {
+            return;
         };
         let ch = info
             .channels
-            .entry(m.channel.topic.clone())
+            .entry(channel.topic.clone())
             .or_insert_with(|| {
-                let meta = &m.channel.metadata;
+                let meta = &channel.metadata;
                 ChannelInfo {
-                    topic: m.channel.topic.clone(),
+                    topic: channel.topic.clone(),
                     type_name: meta.get("type_name").cloned().unwrap_or_default(),
                     layout_version: meta.get("layout_version").cloned().unwrap_or_default(),
-                    stats: ChannelStats::new(m.channel.topic.clone()),
-                    first_log_ns: m.log_time,
-                    last_log_ns: m.log_time,
+                    stats: ChannelStats::new(channel.topic.clone()),
+                    first_log_ns: header.log_time,
+                    last_log_ns: header.log_time,
                 }
             });
-        let key = srs_msgs::TopicName::parse(&m.channel.topic, 0).map_or(0, |n| {
-            crate::publisher_key(n.topic, m.data.get(CDR_HEADER.len()..).unwrap_or_default())
+        let key = srs_msgs::TopicName::parse(&channel.topic, 0).map_or(0, |n| {
+            crate::publisher_key(n.topic, data.get(CDR_HEADER.len()..).unwrap_or_default())
         });
-        ch.stats.account(key, u64::from(m.sequence));
+        ch.stats.account(key, u64::from(header.sequence));
         ch.stats.messages += 1;
-        ch.stats.bytes += m.data.len().saturating_sub(CDR_HEADER.len()) as u64;
-        ch.first_log_ns = ch.first_log_ns.min(m.log_time);
-        ch.last_log_ns = ch.last_log_ns.max(m.log_time);
+        ch.stats.bytes += data.len().saturating_sub(CDR_HEADER.len()) as u64;
+        ch.first_log_ns = ch.first_log_ns.min(header.log_time);
+        ch.last_log_ns = ch.last_log_ns.max(header.log_time);
         if first {
-            info.start_ns = m.log_time;
-            info.end_ns = m.log_time;
+            info.start_ns = header.log_time;
+            info.end_ns = header.log_time;
             first = false;
         }
-        info.start_ns = info.start_ns.min(m.log_time);
-        info.end_ns = info.end_ns.max(m.log_time);
+        info.start_ns = info.start_ns.min(header.log_time);
+        info.end_ns = info.end_ns.max(header.log_time);
+    };
+    crate::replay::each_record(prefix, &mut on_record, &mut |at, why| {
+        bad.get_or_insert((at as u64, why));
+    });
+    if let Some((at, why)) = bad {
+        info.stopped.get_or_insert((at, why));
     }
     Ok(info)
 }

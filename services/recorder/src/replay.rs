@@ -254,59 +254,78 @@ fn each_in_chunk(
     Ok(())
 }
 
+/// Calls `f` with every record of the data section of `buf` (an MCAP file, whole or cut), the
+/// records inside chunks included, each with the file offset of the top-level record holding
+/// it, and `bad` with the offset and reason of a record or chunk that cannot be read (skipped).
+/// Returns where the complete records end and, if before the end of `buf`, why. No length in
+/// the file is trusted beyond what `buf` holds ([`MAX_CHUNK`] for a chunk's records): mcap's
+/// own message stream allocates what a corrupt chunk claims, and aborts.
+pub fn each_record(
+    buf: &[u8],
+    f: &mut dyn FnMut(usize, Record<'_>),
+    bad: &mut dyn FnMut(usize, String),
+) -> (usize, Option<String>) {
+    if buf.len() < MAGIC_LEN || &buf[..MAGIC_LEN] != mcap::MAGIC {
+        return (0, Some("no MCAP magic".into()));
+    }
+    let mut top = Vec::new();
+    let (end, why) = walk_records(buf, &mut |at, op, body| top.push((at, op, body)));
+    for (at, op, body) in top {
+        if op == op::DATA_END || op == op::FOOTER {
+            break; // the summary repeats what the data section said
+        }
+        match mcap::parse_record(op, body) {
+            Ok(Record::Chunk { header, .. }) if header.uncompressed_size > MAX_CHUNK => bad(
+                at,
+                format!(
+                    "a chunk claims {} bytes uncompressed (more than {MAX_CHUNK}), skipped",
+                    header.uncompressed_size
+                ),
+            ),
+            Ok(Record::Chunk { header, .. }) => {
+                let limit = header.uncompressed_size as usize;
+                let mut n = 0usize;
+                let whole = &buf[at..at + 9 + body.len()];
+                let res = each_in_chunk(whole, limit, &mut |x| {
+                    f(at, x);
+                    n += 1;
+                });
+                if let Err(e) = res {
+                    bad(
+                        at,
+                        format!("a corrupt chunk, skipped after {n} records: {e}"),
+                    );
+                }
+            }
+            Ok(x) => f(at, x),
+            Err(e) => bad(at, format!("a corrupt record (op 0x{op:02x}): {e}")),
+        }
+    }
+    (end, why)
+}
+
 /// Reads what replays of `buf` (a whole or cut MCAP file); an error only when it is no MCAP
 /// file at all (no magic).
 pub fn open(buf: &[u8]) -> Result<Recording, mcap::McapError> {
     if buf.len() < MAGIC_LEN || &buf[..MAGIC_LEN] != mcap::MAGIC {
         return Err(mcap::McapError::BadMagic);
     }
-    let mut top = Vec::new();
-    let (end, why) = walk_records(buf, &mut |at, op, body| top.push((at, op, body)));
     let mut r = Reader {
         rec: Recording::default(),
         declared: BTreeMap::new(),
         bad_size: BTreeMap::new(),
         first: true,
     };
+    let mut bad = Vec::new();
+    let (end, why) = each_record(buf, &mut |at, x| r.record(at, x), &mut |at, why| {
+        bad.push((at, why))
+    });
+    for (at, why) in bad {
+        r.problem(None, at, why);
+    }
+    r.rec.problems.sort_by_key(|p| p.offset);
     if let Some(why) = why {
         r.rec.stopped = Some((end as u64, why));
-    }
-    for (at, op, body) in top {
-        if op == op::DATA_END || op == op::FOOTER {
-            break; // the summary repeats what the data section said
-        }
-        match mcap::parse_record(op, body) {
-            Ok(Record::Chunk { header, .. }) if header.uncompressed_size > MAX_CHUNK => {
-                r.problem(
-                    None,
-                    at,
-                    format!(
-                        "a chunk claims {} bytes uncompressed (more than {MAX_CHUNK}), skipped",
-                        header.uncompressed_size
-                    ),
-                );
-            }
-            Ok(Record::Chunk { header, .. }) => {
-                let limit = header.uncompressed_size.min(MAX_CHUNK) as usize;
-                let mut n = 0usize;
-                let whole = &buf[at..at + 9 + body.len()];
-                let res = each_in_chunk(whole, limit, &mut |x| {
-                    r.record(at, x);
-                    n += 1;
-                });
-                if let Err(e) = res {
-                    r.problem(
-                        None,
-                        at,
-                        format!("a corrupt chunk, skipped after {n} records: {e}"),
-                    );
-                }
-            }
-            Ok(x) => r.record(at, x),
-            Err(e) => {
-                r.problem(None, at, format!("a corrupt record (op 0x{op:02x}): {e}"));
-            }
-        }
     }
     // Stable: file order among equal log times.
     r.rec.samples.sort_by_key(|s| s.log_ns);

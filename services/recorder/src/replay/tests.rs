@@ -214,6 +214,7 @@ proptest! {
         let mut with_magic = mcap::MAGIC.to_vec();
         with_magic.extend(&bytes);
         let _ = open(&with_magic);
+        let _ = crate::read::inspect(&with_magic);
     }
 
     #[test]
@@ -239,6 +240,8 @@ proptest! {
         let at = at % file.len();
         file[at] ^= x;
         let _ = open(&file);
+        // `srs info` reads the same way
+        let _ = crate::read::inspect(&file);
     }
 }
 
@@ -303,4 +306,17 @@ fn an_output_goes_after_the_inputs_of_earlier_recorder_passes() {
         sample("srs/0/mocap", 200, 3),
     ];
     assert_eq!(order_of(&s), ["m1", "t1", "m2", "s1", "m3"]);
+}
+
+#[test]
+fn every_13th_byte_flipped_never_aborts_srs_info() {
+    let file = recorded(1024);
+    for at in (0..file.len()).step_by(13) {
+        for x in [0xffu8, 0x80, 0x01] {
+            let mut f = file.clone();
+            f[at] ^= x;
+            let _ = open(&f);
+            let _ = crate::read::inspect(&f);
+        }
+    }
 }
