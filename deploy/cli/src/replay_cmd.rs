@@ -98,6 +98,13 @@ pub fn run(a: &ReplayArgs) -> Result<()> {
     for p in &rec.problems {
         eprintln!("srs replay: {file}: skipped: {p}");
     }
+    if !rec.derived.is_empty() {
+        eprintln!(
+            "srs replay: {file}: left out {} channels drawn from the others (scene, health, log): {}",
+            rec.derived.len(),
+            rec.derived.join(", ")
+        );
+    }
     if let Some((at, why)) = &rec.stopped {
         eprintln!(
             "srs replay: {file}: readable up to byte {at} of {}: {why}; replaying what comes before",

@@ -17,6 +17,10 @@ use srs_msgs::{
     World, type_name_of,
 };
 
+/// Channel metadata key of a channel drawn from the srs ones (the live view's scene, health and
+/// log): not a service, so replay leaves it out instead of reporting it.
+pub const DERIVED_KEY: &str = "derived";
+
 /// The iceoryx2 type name of a topic's payload, e.g. `srs::Telemetry/v1`.
 pub fn type_name(topic: Topic) -> &'static str {
     match topic {

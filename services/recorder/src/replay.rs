@@ -74,6 +74,8 @@ pub struct Recording {
     pub samples: Vec<Sample>,
     /// Channels and records skipped, in file order.
     pub problems: Vec<Problem>,
+    /// The topics of derived channels (scene, health, log), left out.
+    pub derived: Vec<String>,
     /// Where the file stops being readable before its end, and why.
     pub stopped: Option<(u64, String)>,
     /// First log time of any message of the file (the origin of `--start`/`--end`), ns.
@@ -85,6 +87,9 @@ enum Declared {
     Ok(TopicName),
     /// Skipped: the index of its problem.
     Bad(usize),
+    /// Left out without a problem: drawn from the srs channels (the live view's scene, health
+    /// and log), so whatever watches the replay draws it again.
+    Derived,
 }
 
 /// Checks a channel record against this build: an srs service, cdr, and the type name and
@@ -146,7 +151,11 @@ impl Reader {
                 if self.declared.contains_key(&c.id) {
                     return; // repeated (in a later chunk, or the summary)
                 }
-                let d = match check_channel(&c) {
+                let d = if c.metadata.contains_key(crate::DERIVED_KEY) {
+                    self.rec.derived.push(c.topic.clone());
+                    Declared::Derived
+                } else {
+                    match check_channel(&c) {
                     Ok(name) => {
                         self.rec.tracks.insert(
                             c.id,
@@ -159,6 +168,7 @@ impl Reader {
                         Declared::Ok(name)
                     }
                     Err(why) => Declared::Bad(self.problem(Some((c.id, c.topic)), offset, why)),
+                    }
                 };
                 self.declared.insert(c.id, d);
             }
@@ -175,6 +185,7 @@ impl Reader {
                         self.rec.problems[*p].skipped += 1;
                         return;
                     }
+                    Some(Declared::Derived) => return,
                     None => {
                         let p = self.problem(
                             Some((id, "?".into())),

@@ -231,7 +231,8 @@ impl<W: Write + Seek> Recorder<W> {
 
     /// Adds a channel that is not an srs service, with its own message encoding and schema (the
     /// live view's scene, health and log channels: protobuf or JSON), once per topic; write to it
-    /// with `record_extra`. Not in `stats` nor the `srs.recorder` record.
+    /// with `record_extra`. Not in `stats` nor the `srs.recorder` record; its metadata marks it
+    /// [`crate::DERIVED_KEY`], so replay leaves it out.
     pub fn add_extra_channel(
         &mut self,
         topic: &str,
@@ -248,7 +249,12 @@ impl<W: Write + Seek> Recorder<W> {
             .add_schema(schema_name, schema_encoding, schema)?;
         let id = self
             .writer
-            .add_channel(schema, topic, message_encoding, &BTreeMap::new())?;
+            .add_channel(
+                schema,
+                topic,
+                message_encoding,
+                &BTreeMap::from([(crate::DERIVED_KEY.to_owned(), "true".to_owned())]),
+            )?;
         self.extras.insert(topic.to_owned(), (id, 0));
         Ok(())
     }

@@ -41,6 +41,20 @@ fn a_whole_file_replays_every_sample_in_log_time_order() {
 }
 
 #[test]
+fn derived_channels_are_left_out_without_a_problem() {
+    let mut r = Recorder::new(Cursor::new(Vec::new())).unwrap();
+    r.record("srs/0/telemetry", &telemetry(1), 10 * MS, 10 * MS, 1)
+        .unwrap();
+    r.add_extra_channel("srs/0/scene", "json", "Scene", "jsonschema", b"{}")
+        .unwrap();
+    r.record_extra("srs/0/scene", b"{}", 11 * MS).unwrap();
+    let rec = open(&r.finish().unwrap().1.into_inner()).unwrap();
+    assert!(rec.problems.is_empty(), "{:?}", rec.problems);
+    assert_eq!(rec.derived, ["srs/0/scene"]);
+    assert_eq!(rec.samples.len(), 1);
+}
+
+#[test]
 fn filters_by_time_topic_and_snake() {
     let rec = open(&recorded(4096)).unwrap();
     let f = Filter {
