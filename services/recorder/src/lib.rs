@@ -3,8 +3,8 @@
 //! and at least once a second) and the reader `srs info` uses, which also reads a file cut short.
 //! No IPC: the `srs-recorder` binary is in shell/.
 
-pub mod provenance;
 pub mod diff;
+pub mod provenance;
 pub mod read;
 pub mod replay;
 pub mod schema;

@@ -156,18 +156,18 @@ impl Reader {
                     Declared::Derived
                 } else {
                     match check_channel(&c) {
-                    Ok(name) => {
-                        self.rec.tracks.insert(
-                            c.id,
-                            Track {
-                                id: c.id,
-                                name,
-                                messages: 0,
-                            },
-                        );
-                        Declared::Ok(name)
-                    }
-                    Err(why) => Declared::Bad(self.problem(Some((c.id, c.topic)), offset, why)),
+                        Ok(name) => {
+                            self.rec.tracks.insert(
+                                c.id,
+                                Track {
+                                    id: c.id,
+                                    name,
+                                    messages: 0,
+                                },
+                            );
+                            Declared::Ok(name)
+                        }
+                        Err(why) => Declared::Bad(self.problem(Some((c.id, c.topic)), offset, why)),
                     }
                 };
                 self.declared.insert(c.id, d);

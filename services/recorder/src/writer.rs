@@ -247,14 +247,12 @@ impl<W: Write + Seek> Recorder<W> {
         let schema = self
             .writer
             .add_schema(schema_name, schema_encoding, schema)?;
-        let id = self
-            .writer
-            .add_channel(
-                schema,
-                topic,
-                message_encoding,
-                &BTreeMap::from([(crate::DERIVED_KEY.to_owned(), "true".to_owned())]),
-            )?;
+        let id = self.writer.add_channel(
+            schema,
+            topic,
+            message_encoding,
+            &BTreeMap::from([(crate::DERIVED_KEY.to_owned(), "true".to_owned())]),
+        )?;
         self.extras.insert(topic.to_owned(), (id, 0));
         Ok(())
     }
