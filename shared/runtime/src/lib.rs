@@ -42,7 +42,7 @@ pub use rundir::{
     this_command, utc,
 };
 pub use shell::{Ctx, Flow, Shell, init_tracing};
-pub use tap::{ListError, Tap, discover, open_tap, payload_bytes};
+pub use tap::{ListError, Listing, Tap, discover, open_tap, payload_bytes, spawn_discovery};
 pub use waitset::Attached;
 
 /// Re-exported so role crates name one dependency for the contracts.

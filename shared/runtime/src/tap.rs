@@ -11,6 +11,8 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::static_config::messaging_pattern::MessagingPattern;
 use srs_msgs::{Header, Message, TopicName};
 use std::collections::BTreeSet;
+use std::sync::mpsc::{Receiver, TrySendError, sync_channel};
+use std::time::{Duration, Instant};
 
 /// Listing the services of a prefix failed.
 #[derive(Debug, thiserror::Error)]
@@ -39,6 +41,32 @@ pub fn discover(cfg: &Config) -> Result<BTreeSet<TopicName>, ListError> {
                 .filter(|n| n.service_name() == *s)
         })
         .collect())
+}
+
+/// One listing of the discovery thread: the services found, or why listing failed.
+pub type Listing = Result<BTreeSet<TopicName>, String>;
+
+/// Lists the prefix's services on a thread of its own, every `period` or 4 times as long as a
+/// listing took (at most a fifth of a core), and sends each listing; the thread ends when the
+/// receiver is dropped. A listing of many services takes milliseconds (over 100 ms for 64 snakes
+/// in a debug build): on a tool's polling loop it would hold every sample back that long and
+/// overflow the taps. A listing the loop has not taken yet is not queued behind: the next one
+/// says the same and more.
+pub fn spawn_discovery(cfg: Config, period: Duration) -> std::io::Result<Receiver<Listing>> {
+    let (tx, rx) = sync_channel(1);
+    std::thread::Builder::new()
+        .name("discovery".into())
+        .spawn(move || {
+            loop {
+                let t0 = Instant::now();
+                let found = discover(&cfg).map_err(|e| e.to_string());
+                if let Err(TrySendError::Disconnected(_)) = tx.try_send(found) {
+                    return;
+                }
+                std::thread::sleep(period.max(4 * t0.elapsed()));
+            }
+        })?;
+    Ok(rx)
 }
 
 /// The bytes of a payload: every payload is `#[repr(C)]` plain data whose padding is explicit

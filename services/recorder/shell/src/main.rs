@@ -17,14 +17,14 @@ mod out;
 
 use anyhow::{Context, Result, anyhow};
 use clap::Parser;
-use iceoryx2::prelude::*;
 use srs_msgs::{Topic, TopicName};
 use srs_recorder::Recorder;
 use srs_runtime::{
     CommonArgs, Flow, Shell, Tap, WaitMode, init_tracing, iox_config, open_node, open_tap,
+    spawn_discovery,
 };
 use std::collections::BTreeMap;
-use std::collections::{BTreeSet, HashMap};
+use std::collections::HashMap;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -93,37 +93,6 @@ fn host_name() -> String {
     String::from_utf8_lossy(&buf[..end]).into_owned()
 }
 
-/// Lists the srs services of the prefix that `topics` and `snakes` select, every
-/// [`DISCOVERY_PERIOD`], on a thread of its own: listing hundreds of services takes long enough
-/// to overflow the subscribers if the loop did it. Ends when the receiver is gone.
-fn discovery(
-    cfg: Config,
-    topics: Vec<Topic>,
-    snakes: Vec<u16>,
-) -> std::sync::mpsc::Receiver<Result<BTreeSet<TopicName>, String>> {
-    let (tx, rx) = std::sync::mpsc::sync_channel(1);
-    std::thread::spawn(move || {
-        loop {
-            let found = srs_runtime::discover(&cfg)
-                .map(|mut found| {
-                    found.retain(|n| {
-                        (topics.is_empty() || topics.contains(&n.topic))
-                            && (snakes.is_empty()
-                                || n.topic.is_global()
-                                || snakes.contains(&n.snake))
-                    });
-                    found
-                })
-                .map_err(|e| format!("{e:#}"));
-            if tx.send(found).is_err() {
-                return;
-            }
-            std::thread::sleep(DISCOVERY_PERIOD);
-        }
-    });
-    rx
-}
-
 /// How often the services are listed again.
 const DISCOVERY_PERIOD: Duration = Duration::from_millis(250);
 
@@ -160,7 +129,7 @@ fn main() -> Result<()> {
         &format!("recorder.mcap.{}.taps", args.common.snake),
     )?;
     let mut taps: HashMap<TopicName, (String, Box<dyn Tap>)> = HashMap::new();
-    let discovered = discovery(cfg, args.topics.clone(), args.snakes.clone());
+    let discovered = spawn_discovery(cfg, DISCOVERY_PERIOD).context("starting discovery")?;
     let mut reported_lost = 0;
     let mut next_report = Instant::now();
     let out = path.clone();
@@ -177,7 +146,11 @@ fn main() -> Result<()> {
                 }
             };
             for name in found {
-                if taps.contains_key(&name) {
+                let wanted = (args.topics.is_empty() || args.topics.contains(&name.topic))
+                    && (args.snakes.is_empty()
+                        || name.topic.is_global()
+                        || args.snakes.contains(&name.snake));
+                if !wanted || taps.contains_key(&name) {
                     continue;
                 }
                 let service = name.service_name();

@@ -17,6 +17,7 @@ use foxglove::{ChannelBuilder, PartialMetadata, RawChannel, WebSocketServer};
 use srs_msgs::TopicName;
 use srs_runtime::{
     CommonArgs, Flow, Shell, Tap, WaitMode, init_tracing, iox_config, open_node, open_tap,
+    spawn_discovery,
 };
 use srs_view::Scene;
 use std::collections::{BTreeSet, HashMap};
@@ -46,34 +47,6 @@ const DISCOVERY_PERIOD: Duration = Duration::from_millis(250);
 /// Services viewed at most (every topic of 200 snakes): a prefix holding more (a runaway or
 /// hostile publisher) costs the view no more than that.
 const MAX_TAPS: usize = 1800;
-
-/// Lists the prefix's services every `DISCOVERY_PERIOD` (or 4 times as long as a listing took,
-/// whichever is longer: at most a fifth of a core) on a thread of its own and sends each listing
-/// (the loop opens what it does not view yet, and retries what failed to open): a listing of many
-/// services takes milliseconds (over 100 ms for 64 in a debug build), and on the polling loop it
-/// would hold every sample back that long and overflow the taps.
-fn discovery(prefix: String, tx: std::sync::mpsc::SyncSender<BTreeSet<TopicName>>) {
-    use std::sync::mpsc::TrySendError;
-    let cfg = match iox_config(&prefix) {
-        Ok(c) => c,
-        Err(e) => {
-            tracing::error!(error = %e, "discovery: the prefix's config");
-            return;
-        }
-    };
-    loop {
-        let t0 = Instant::now();
-        match srs_runtime::discover(&cfg) {
-            // Full: the loop has not taken the last listing yet; the next one will do.
-            Ok(found) => match tx.try_send(found) {
-                Ok(()) | Err(TrySendError::Full(_)) => {}
-                Err(TrySendError::Disconnected(_)) => return,
-            },
-            Err(e) => tracing::warn!(error = %e, "discovery"),
-        }
-        std::thread::sleep(DISCOVERY_PERIOD.max(4 * t0.elapsed()));
-    }
-}
 
 fn is_loopback(host: &str) -> bool {
     host == "localhost"
@@ -123,11 +96,8 @@ fn main() -> Result<()> {
         .spawn(move || bridge::serve(listener, inner))?;
 
     let shell = Shell::new("view", "foxglove", &args.common)?;
-    let (found_tx, found_rx) = std::sync::mpsc::sync_channel(1);
-    let prefix = args.common.prefix.clone();
-    std::thread::Builder::new()
-        .name("view-discover".into())
-        .spawn(move || discovery(prefix, found_tx))?;
+    let found_rx = spawn_discovery(iox_config(&args.common.prefix)?, DISCOVERY_PERIOD)
+        .context("starting discovery")?;
     let node = open_node(
         &args.common.prefix,
         &format!("view.foxglove.{}.taps", args.common.snake),
@@ -146,7 +116,11 @@ fn main() -> Result<()> {
     let mut warned_full = false;
     let mut failed: HashMap<TopicName, (Instant, u32)> = HashMap::new();
     shell.run(|ctx| {
-        if let Ok(found) = found_rx.try_recv() {
+        if let Ok(listing) = found_rx.try_recv() {
+            let found = listing.unwrap_or_else(|e| {
+                tracing::warn!(error = %e, "discovery");
+                BTreeSet::new()
+            });
             for name in found {
                 if taps.contains_key(&name)
                     || failed.get(&name).is_some_and(|&(next, _)| ctx.now < next)
