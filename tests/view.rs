@@ -262,6 +262,27 @@ fn raw_status(port: u16, request: &[u8]) -> String {
         .to_owned()
 }
 
+/// Sends `request` and reads the answer's head; returns its status line and the open stream.
+fn upgrade_head(port: u16, request: &[u8]) -> (String, TcpStream) {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    s.write_all(request).unwrap();
+    let mut head = Vec::new();
+    let mut b = [0u8; 1];
+    while !head.ends_with(b"\r\n\r\n") && head.len() < 16 * 1024 {
+        match s.read(&mut b) {
+            Ok(1) => head.push(b[0]),
+            _ => break,
+        }
+    }
+    let status = String::from_utf8_lossy(&head)
+        .lines()
+        .next()
+        .unwrap_or_default()
+        .to_owned();
+    (status, s)
+}
+
 #[test]
 fn foxglove_and_lichtblick_clients_decode_live_topics() {
     let guard = PrefixGuard::new("view");
@@ -318,13 +339,19 @@ fn foxglove_and_lichtblick_clients_decode_live_topics() {
             }
         }
     };
-    // 32 connections at most: the 33rd is answered 503 while 32 sit idle in their handshake.
-    let idle: Vec<TcpStream> = (0..32)
-        .map(|_| TcpStream::connect(("127.0.0.1", port)).unwrap())
-        .collect();
-    std::thread::sleep(Duration::from_millis(300));
-    let busy = raw_status(port, upgrade("foxglove.sdk.v1").as_bytes());
-    drop(idle);
+    // 32 connections at most: viewers that finished their handshake are counted for sure, so
+    // opening them one by one must end in a 503 after at most 32 (31 if the connection closed
+    // above is still winding down on its thread).
+    let mut held = Vec::new();
+    let busy = loop {
+        let (status, stream) = upgrade_head(port, upgrade("foxglove.sdk.v1").as_bytes());
+        if status != "HTTP/1.1 101 Switching Protocols" || held.len() > 40 {
+            break status;
+        }
+        held.push(stream);
+    };
+    let accepted = held.len();
+    drop(held);
     std::thread::sleep(Duration::from_millis(300));
     // and the view still serves
     let again = std::thread::spawn(move || client(port, "foxglove.websocket.v1")).join();
@@ -344,7 +371,14 @@ fn foxglove_and_lichtblick_clients_decode_live_topics() {
         big_closed,
         "a 100 kB client message did not close the connection"
     );
-    assert_eq!(busy, "HTTP/1.1 503 Service Unavailable");
+    assert_eq!(
+        busy, "HTTP/1.1 503 Service Unavailable",
+        "after {accepted} viewers"
+    );
+    assert!(
+        (31..=32).contains(&accepted),
+        "{accepted} viewers before the 503"
+    );
     again.expect("a client after the attacks");
     assert!(status.is_some_and(|s| s.success()), "srs-view: {status:?}");
 }
