@@ -29,6 +29,10 @@ pub struct Qos {
     pub max_nodes: usize,
     /// Samples a subscriber may hold unread; the oldest is overwritten past that (safe overflow).
     pub subscriber_buffer: usize,
+    /// The same for a tap (the recorder, the live view): deep enough for a publisher's catch-up
+    /// burst after a stall, so a recording loses nothing a role would have read. The service's
+    /// largest buffer, it sizes every publisher's shared memory (docs/recording.md).
+    pub tap_buffer: usize,
     /// Samples a late subscriber receives on connecting.
     pub history: usize,
 }
@@ -93,11 +97,17 @@ impl Topic {
             max_subscribers: 16,
             max_nodes: 32,
             subscriber_buffer: 8,
+            tap_buffer: 32,
             history: 0,
         };
         match self {
             // Late joiners (a restarted tracker, `srs echo`) need the current world and path.
-            Topic::World | Topic::Path | Topic::PlanRequest => Qos { history: 1, ..base },
+            // Published once or once per request: no bursts, and the largest payloads.
+            Topic::World | Topic::Path | Topic::PlanRequest => Qos {
+                history: 1,
+                tap_buffer: 8,
+                ..base
+            },
             // A restarted controller resumes from its own last command (warm restart).
             Topic::Command => Qos { history: 1, ..base },
             // Every process and the supervisor publish heartbeats into one service.
@@ -106,6 +116,7 @@ impl Topic {
                 max_subscribers: 16,
                 max_nodes: 96,
                 subscriber_buffer: 256,
+                tap_buffer: 256,
                 history: 0,
             },
             _ => base,

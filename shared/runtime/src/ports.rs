@@ -60,7 +60,7 @@ pub fn open_pubsub<M: Message>(
         .max_publishers(q.max_publishers)
         .max_subscribers(q.max_subscribers)
         .max_nodes(q.max_nodes)
-        .subscriber_max_buffer_size(q.subscriber_buffer)
+        .subscriber_max_buffer_size(q.subscriber_buffer.max(q.tap_buffer))
         .history_size(q.history)
         .enable_safe_overflow(true)
         .open_or_create()
@@ -297,14 +297,32 @@ impl<M: Message> Sub<M> {
         Ok(Self::with_listener(node, snake, false, Rc::default())?.0)
     }
 
+    /// A tap's subscriber (the recorder, the live view): as [`Sub::open`], with the topic's
+    /// deeper `tap_buffer`.
+    pub fn open_tap(node: &Node<ipc::Service>, snake: u16) -> Result<Self, OpenError> {
+        Ok(Self::create(node, snake, false, Rc::default(), M::TOPIC.qos().tap_buffer)?.0)
+    }
+
     pub(crate) fn with_listener(
         node: &Node<ipc::Service>,
         snake: u16,
         listen: bool,
         counters: Rc<Counters>,
     ) -> Result<(Self, Option<Listener<ipc::Service>>), OpenError> {
+        let buffer = M::TOPIC.qos().subscriber_buffer;
+        Self::create(node, snake, listen, counters, buffer)
+    }
+
+    fn create(
+        node: &Node<ipc::Service>,
+        snake: u16,
+        listen: bool,
+        counters: Rc<Counters>,
+        buffer: usize,
+    ) -> Result<(Self, Option<Listener<ipc::Service>>), OpenError> {
         let service = open_pubsub::<M>(node, snake)?;
-        let subscriber = service.subscriber_builder().create().map_err(|e| {
+        let builder = service.subscriber_builder().buffer_size(buffer);
+        let subscriber = builder.create().map_err(|e| {
             OpenError::iceoryx(
                 format!("creating a subscriber on {}", M::TOPIC.service_name(snake)),
                 e,

@@ -118,7 +118,7 @@ pub fn open_tap(node: &Node<ipc::Service>, name: TopicName) -> Result<Box<dyn Ta
         name: TopicName,
     ) -> Result<Box<dyn Tap>, OpenError> {
         Ok(Box::new(Typed::<M> {
-            sub: Sub::open(node, name.snake)?,
+            sub: Sub::open_tap(node, name.snake)?,
             name,
         }))
     }

@@ -81,6 +81,7 @@ impl<M: Message> TypedOut<M> {
         let service = open_pubsub::<M>(node, route.snake)?;
         let sub = service
             .subscriber_builder()
+            .buffer_size(route.topic.qos().subscriber_buffer)
             .name(&iox::port_name(&out_port_name(station))?)
             .create()
             .map_err(|e| {
