@@ -4,14 +4,14 @@
 //! publishers never wait). They are polled every millisecond (`--wait poll`, since the loop adds
 //! subscribers after it started and cannot attach their listeners); the tap buffer of 32
 //! (`Sub::open_tap`) then covers up to 32 kHz per topic, or a publisher's catch-up burst of 32.
-//! Every gap seen is reported in the heartbeat (`errors`, `last_error`) and written at the end
-//! in the `srs.recorder` metadata record. SIGINT/SIGTERM finish the file (summary and all); after a SIGKILL the file keeps every closed chunk (closed
-//! at least once a second). The file opens with the `srs.provenance` metadata record (`--meta`
-//! pairs and what the recorder knows itself: version, git revision, host, start time). A write
-//! that fails (a full disk) ends the recorder with an error naming the file, which keeps its
-//! last good chunk: nothing more is written to it. Unless `--no-scene`, the live view's scene
-//! channels are written beside the raw ones (srs-view's `SceneRecording`), so a recording looks
-//! like the live view.
+//! Every gap seen is reported in the heartbeat (`errors`, `last_error`) and written at the end in
+//! the `srs.recorder` metadata record. SIGINT/SIGTERM finish the file (summary and all); after a
+//! SIGKILL the file keeps every closed chunk (closed at least once a second). The file opens with
+//! the `srs.provenance` metadata record (`--meta` pairs and what the recorder knows itself:
+//! version, git revision, host, start time). A write that fails (a full disk) ends the recorder
+//! with an error naming the file, which keeps its last good chunk: nothing more is written to it.
+//! Unless `--no-scene`, the live view's scene channels are written beside the raw ones (srs-view's
+//! `SceneRecording`), so a recording looks like the live view.
 
 mod out;
 
