@@ -9,10 +9,20 @@ use std::io::Write;
 use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
 
-/// Writes `bytes` to `path` atomically (see the module docs).
+/// Writes `bytes` to `path` atomically (see the module docs), readable by all (0644).
 pub fn write(path: &Path, bytes: impl AsRef<[u8]>) -> Result<()> {
+    write_mode(path, bytes.as_ref(), 0o644)
+}
+
+/// As [`write`], owner-only (0600) from its creation: a mode set after the rename would follow
+/// a symlink planted at `path` in between.
+pub fn write_private(path: &Path, bytes: impl AsRef<[u8]>) -> Result<()> {
+    write_mode(path, bytes.as_ref(), 0o600)
+}
+
+fn write_mode(path: &Path, bytes: &[u8], mode: u32) -> Result<()> {
     let tmp = temp_path(path);
-    let result = write_temp(&tmp, bytes.as_ref())
+    let result = write_temp(&tmp, bytes, mode)
         .and_then(|()| std::fs::rename(&tmp, path))
         .with_context(|| format!("writing {}", path.display()));
     if result.is_err() {
@@ -43,13 +53,13 @@ fn temp_path(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
 }
 
-fn write_temp(tmp: &Path, bytes: &[u8]) -> std::io::Result<()> {
+fn write_temp(tmp: &Path, bytes: &[u8], mode: u32) -> std::io::Result<()> {
     // A stale temporary of a crashed run of the same pid would make `create_new` fail.
     let _ = std::fs::remove_file(tmp);
     let mut f = std::fs::OpenOptions::new()
         .write(true)
         .create_new(true)
-        .mode(0o644)
+        .mode(mode)
         .custom_flags(libc::O_NOFOLLOW)
         .open(tmp)?;
     f.write_all(bytes)?;
@@ -79,6 +89,25 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(names, ["state.csv"]);
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_private_file_is_owner_only_and_a_planted_link_is_replaced_not_followed() {
+        use std::os::unix::fs::PermissionsExt;
+        let d = dir("private");
+        let victim = d.join("victim");
+        std::fs::write(&victim, "keep").unwrap();
+        std::fs::set_permissions(&victim, std::fs::Permissions::from_mode(0o644)).unwrap();
+        let p = d.join("diff.json");
+        std::os::unix::fs::symlink(&victim, &p).unwrap();
+        write_private(&p, "{}").unwrap();
+        let meta = std::fs::symlink_metadata(&p).unwrap();
+        assert!(meta.is_file());
+        assert_eq!(meta.permissions().mode() & 0o777, 0o600);
+        assert_eq!(std::fs::read_to_string(&victim).unwrap(), "keep");
+        let victim_mode = std::fs::metadata(&victim).unwrap().permissions().mode();
+        assert_eq!(victim_mode & 0o777, 0o644);
         std::fs::remove_dir_all(&d).unwrap();
     }
 

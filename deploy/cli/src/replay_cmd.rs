@@ -10,7 +10,7 @@ use srs_msgs::Topic;
 use srs_recorder::diff::{DEFAULT_IGNORE, table};
 use srs_recorder::replay::Filter;
 use std::io::Read;
-use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
+use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::time::Duration;
@@ -177,9 +177,7 @@ pub fn run(a: &ReplayArgs) -> Result<()> {
                 "stalls": report.stalls,
                 "topics": report.diffs,
             });
-            crate::outfile::write(&path, serde_json::to_vec_pretty(&json)?)?;
-            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600))
-                .with_context(|| format!("setting the mode of {}", path.display()))?;
+            crate::outfile::write_private(&path, serde_json::to_vec_pretty(&json)?)?;
         }
     }
     if report.interrupted || stop.load(Ordering::Relaxed) {
