@@ -155,7 +155,10 @@ fn main() {
         .unwrap_or_else(|| vec![1, 4, 16, 32, 64]);
     steps.retain(|&n| n >= 1 && n <= max);
     let dir = std::env::temp_dir().join(format!("srs-recbench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("bench directory");
+    // A new owner-only directory: one already there (planted at a guessable pid) is refused.
+    std::os::unix::fs::DirBuilderExt::mode(&mut std::fs::DirBuilder::new(), 0o700)
+        .create(&dir)
+        .unwrap_or_else(|e| panic!("creating {}: {e}", dir.display()));
     println!(
         "\nrecorder bench: {seconds} s per step, one srs-recorder; per snake telemetry 60 Hz + \
          mocap 120 Hz (srs-sim) + command per telemetry (srs-loadgen echo) + heartbeats"
