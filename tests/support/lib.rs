@@ -331,3 +331,35 @@ pub fn wait_every<T>(
         std::thread::sleep(period);
     }
 }
+
+/// The Python of the station's venv (`clients/python/venv.sh`: iceoryx2 and natnetsdk from PyPI,
+/// the `srs_station` package from the checkout), created on first use. Test binaries run in
+/// parallel, so the creation holds an flock on `target/venv.lock`.
+pub fn venv_python() -> PathBuf {
+    static PY: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    PY.get_or_init(|| {
+        let repo = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .parent()
+            .expect("workspace root")
+            .to_owned();
+        let script = repo.join("clients/python/venv.sh");
+        let lock = repo.join("target/venv.lock");
+        std::fs::create_dir_all(repo.join("target")).expect("creating target/");
+        let out = Command::new("flock")
+            .arg(&lock)
+            .arg(&script)
+            .output()
+            .expect("running flock clients/python/venv.sh");
+        assert!(
+            out.status.success(),
+            "{} failed: {}",
+            script.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let py = PathBuf::from(stdout.lines().last().unwrap_or("").trim());
+        assert!(py.is_file(), "venv.sh printed no python: {stdout}");
+        py
+    })
+    .clone()
+}
