@@ -12,35 +12,22 @@ pub mod writer;
 
 pub use writer::{ChannelStats, RecordError, Recorder, RecorderOptions};
 
-use srs_msgs::{
-    GaitCommand, Heartbeat, MocapFrame, Path, PlanRequest, SnakeState, Steering, Telemetry, Topic,
-    World, type_name_of,
-};
+use srs_msgs::{Heartbeat, Topic, type_name_of};
 
 /// Channel metadata key of a channel drawn from the srs ones (the live view's scene, health and
 /// log): not a service, so replay leaves it out instead of reporting it.
 pub const DERIVED_KEY: &str = "derived";
 
-/// The iceoryx2 type name of a topic's payload, e.g. `srs::Telemetry/v1`.
+/// The iceoryx2 type name of a topic's payload, e.g. `srs::Telemetry/v1-5d0a9f356bc347ba`.
 pub fn type_name(topic: Topic) -> &'static str {
-    match topic {
-        Topic::Telemetry => type_name_of::<Telemetry>(),
-        Topic::Mocap => type_name_of::<MocapFrame>(),
-        Topic::State => type_name_of::<SnakeState>(),
-        Topic::World => type_name_of::<World>(),
-        Topic::PlanRequest => type_name_of::<PlanRequest>(),
-        Topic::Path => type_name_of::<Path>(),
-        Topic::Steering => type_name_of::<Steering>(),
-        Topic::Command => type_name_of::<GaitCommand>(),
-        Topic::Heartbeat => type_name_of::<Heartbeat>(),
-    }
+    srs_msgs::with_payload!(topic, M => type_name_of::<M>())
 }
 
-/// The layout version of a type name (`srs::Telemetry/v1` → `1`).
+/// The layout version of a type name (`srs::Telemetry/v1-<fingerprint>` → `1`).
 pub fn layout_version(type_name: &str) -> String {
     type_name
         .rsplit_once("/v")
-        .map(|(_, v)| v.to_owned())
+        .map(|(_, v)| v.split('-').next().unwrap_or_default().to_owned())
         .unwrap_or_default()
 }
 

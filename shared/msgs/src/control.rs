@@ -3,13 +3,13 @@
 //! the launcher of a prefix and get one [`ControlResponse`] back.
 
 use crate::FixedStr;
-use crate::ZeroCopySend;
+use srs_msgs_derive::{Layout, WireEnum};
 
 /// The request-response service of a prefix's supervisor.
 pub const CONTROL_SERVICE: &str = "srs/control";
 
 /// What the supervisor is asked to do.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, WireEnum)]
 #[repr(u8)]
 pub enum ControlOp {
     /// The roles with their state, pid, uptime, restarts and message rates (JSON in `text`).
@@ -37,9 +37,9 @@ impl ControlOp {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::ControlRequest/v1")]
+#[layout("srs::ControlRequest/v1")]
 pub struct ControlRequest {
     /// [`ControlOp`] as u8.
     pub op: u8,
@@ -60,9 +60,9 @@ impl ControlRequest {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::ControlResponse/v1")]
+#[layout("srs::ControlResponse/v1")]
 pub struct ControlResponse {
     /// 1: done; 0: refused, `text` says why.
     pub ok: u8,

@@ -9,15 +9,22 @@
 //! Units are SI everywhere (m, s, rad, Hz); angles lie in (−π, π]; poses are (x, y, θ) of the
 //! centroid in the world frame, θ counter-clockwise from +x.
 
+// The derives name `srs_msgs::…` paths, which must also resolve inside this crate.
+extern crate self as srs_msgs;
+
 mod control;
 pub mod files;
 mod fixed;
+pub mod layout;
 mod payloads;
 mod topic;
 
 pub use control::{CONTROL_SERVICE, ControlOp, ControlRequest, ControlResponse};
 pub use fixed::{FixedStr, FixedStrError};
 pub use payloads::*;
+/// `#[derive(Layout)]` (a payload's field list and fingerprinted type name) and
+/// `#[derive(WireEnum)]` (the codes of a `u8` field): see [`layout`].
+pub use srs_msgs_derive::{Layout, WireEnum};
 pub use topic::{Qos, Topic, TopicError, TopicName};
 
 /// iceoryx2's `ZeroCopySend`, trait and derive (the one `iceoryx2::prelude` re-exports), so a

@@ -1,16 +1,16 @@
 //! The payloads. Field comments give units; arrays hold `n_*` valid entries, the rest zero.
 
-use crate::ZeroCopySend;
 use crate::{
     CapacityError, FixedStr, MAX_CALIBRATION_ROWS, MAX_MARKERS, MAX_MODULES, MAX_OBSTACLES,
     MAX_PATH_NODES, Message, Topic,
 };
 use serde_json::{Value, json};
+use srs_msgs_derive::{Layout, WireEnum};
 
 /// Starts every message (docs/architecture.md#header-stamping).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::Header/v1")]
+#[layout("srs::Header/v1")]
 pub struct Header {
     /// Which robot; a base station can run several.
     pub snake: u16,
@@ -18,9 +18,11 @@ pub struct Header {
     /// Per publisher, +1 per message; a gap is a lost message.
     pub seq: u64,
     /// CLOCK_MONOTONIC when published, ns (sim time in a faster-than-real-time run).
+    #[unit("ns")]
     pub stamp_ns: u64,
     /// `stamp_ns` of the telemetry sample this message was computed from, ns:
     /// end-to-end latency = now − origin_ns.
+    #[unit("ns")]
     pub origin_ns: u64,
 }
 
@@ -41,15 +43,18 @@ impl Header {
 }
 
 /// A planar pose of the centroid in the world frame.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::Pose/v1")]
+#[layout("srs::Pose/v1")]
 pub struct Pose {
     /// m
+    #[unit("m")]
     pub x: f64,
     /// m
+    #[unit("m")]
     pub y: f64,
     /// rad, counter-clockwise from +x, in (−π, π]
+    #[unit("rad")]
     pub theta: f64,
 }
 
@@ -111,9 +116,9 @@ macro_rules! message {
 }
 
 /// What the robot (or the simulator standing in for it) reports at its telemetry rate.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::Telemetry/v1")]
+#[layout("srs::Telemetry/v1")]
 pub struct Telemetry {
     pub header: Header,
     /// Modules reported, ≤ MAX_MODULES, numbered head (0) to tail.
@@ -126,22 +131,31 @@ pub struct Telemetry {
     /// Sequence number of the last gait command the robot applied.
     pub cmd_seq: u64,
     /// Robot clock of the sample, ns (sim time in the simulator).
+    #[unit("ns")]
     pub robot_time_ns: u64,
     /// Gait clock ωt of the robot, rad in [0, 2π).
+    #[unit("rad")]
     pub gait_phase: f64,
     /// Module bending angle from the robot's own sensor calibration, rad; positive bends left.
+    #[unit("rad")]
     pub angle: [f64; MAX_MODULES],
     /// Raw Hall-effect sensor reading, ADC counts.
+    #[unit("count")]
     pub raw: [u16; MAX_MODULES],
     /// Valve PWM duty applied to the left (A) chamber, 0..=1.
+    #[unit("ratio")]
     pub duty_a: [f32; MAX_MODULES],
     /// Valve PWM duty applied to the right (B) chamber, 0..=1.
+    #[unit("ratio")]
     pub duty_b: [f32; MAX_MODULES],
     /// Received signal strength of the last frame, dBm (0 when unknown, e.g. the sim).
+    #[unit("dBm")]
     pub rssi_dbm: f32,
     /// Share of telemetry frames lost over the last second, 0..=1.
+    #[unit("ratio")]
     pub loss: f32,
     /// Last measured command round trip, ns (0 when unknown).
+    #[unit("ns")]
     pub rtt_ns: u64,
 }
 message!(Telemetry, Topic::Telemetry);
@@ -167,18 +181,20 @@ impl Telemetry {
 }
 
 /// Marker points along the body from motion capture, head first.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::MocapFrame/v1")]
+#[layout("srs::MocapFrame/v1")]
 pub struct MocapFrame {
     pub header: Header,
     /// Frame time of the mocap clock converted to ours, ns.
+    #[unit("ns")]
     pub capture_ns: u64,
     /// Frame number of the mocap system.
     pub frame: u64,
     pub n_markers: u16,
     _reserved: [u8; 6],
     /// Marker positions in the world frame, m, ordered head to tail.
+    #[unit("m")]
     pub markers: [[f64; 2]; MAX_MARKERS],
 }
 message!(MocapFrame, Topic::Mocap);
@@ -202,16 +218,18 @@ impl MocapFrame {
 }
 
 /// The estimated state of one snake (sensing's output).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::SnakeState/v1")]
+#[layout("srs::SnakeState/v1")]
 pub struct SnakeState {
     pub header: Header,
     /// Centroid pose; heading averaged over the undulation.
     pub pose: Pose,
     /// Centroid speed over the ground, m/s.
+    #[unit("m/s")]
     pub speed: f64,
     /// Gait clock of the telemetry this came from, rad in [0, 2π).
+    #[unit("rad")]
     pub gait_phase: f64,
     /// Index of the last completed gait period (0 before the first); one ILC iteration each.
     pub period: u32,
@@ -222,10 +240,13 @@ pub struct SnakeState {
     pub amplitudes_valid: u8,
     _reserved: u8,
     /// Bending angle, rad; positive bends left.
+    #[unit("rad")]
     pub angle: [f64; MAX_MODULES],
     /// Largest positive bending angle in the last completed period, rad.
+    #[unit("rad")]
     pub amp_pos: [f64; MAX_MODULES],
     /// Magnitude of the most negative bending angle in the last completed period, rad.
+    #[unit("rad")]
     pub amp_neg: [f64; MAX_MODULES],
 }
 message!(SnakeState, Topic::State);
@@ -248,26 +269,31 @@ impl SnakeState {
 }
 
 /// A circular obstacle.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::Circle/v1")]
+#[layout("srs::Circle/v1")]
 pub struct Circle {
     /// Centre, m.
+    #[unit("m")]
     pub x: f64,
     /// Centre, m.
+    #[unit("m")]
     pub y: f64,
     /// Radius, m.
+    #[unit("m")]
     pub r: f64,
 }
 
 /// The arena (impassable walls) and its obstacles.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::WorldSpec/v1")]
+#[layout("srs::WorldSpec/v1")]
 pub struct WorldSpec {
     /// Lower-left corner, m.
+    #[unit("m")]
     pub arena_min: [f64; 2],
     /// Upper-right corner, m.
+    #[unit("m")]
     pub arena_max: [f64; 2],
     pub n_obstacles: u16,
     _reserved: [u8; 6],
@@ -301,9 +327,9 @@ impl WorldSpec {
 }
 
 /// The world as published for every role (tracker, navigation, dashboards).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::World/v1")]
+#[layout("srs::World/v1")]
 pub struct World {
     pub header: Header,
     pub world: WorldSpec,
@@ -317,36 +343,45 @@ impl World {
 }
 
 /// One row of a steering calibration (paper Table 3).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::CalibrationRow/v1")]
+#[layout("srs::CalibrationRow/v1")]
 pub struct CalibrationRow {
     /// Steering offset φ of Eq. 1, dimensionless.
     pub phi: f64,
     /// Linear speed, m/s.
+    #[unit("m/s")]
     pub speed: f64,
     /// Left bounding-box distance from the centroid path, m.
+    #[unit("m")]
     pub left: f64,
     /// Right bounding-box distance from the centroid path, m.
+    #[unit("m")]
     pub right: f64,
     /// Radius of curvature, m (infinity for straight).
+    #[unit("m")]
     pub radius: f64,
 }
 
 /// Robot parameters the planner needs (paper Tables 3–4).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::RobotSpec/v1")]
+#[layout("srs::RobotSpec/v1")]
 pub struct RobotSpec {
     /// m/s
+    #[unit("m/s")]
     pub speed: f64,
     /// s each motion primitive is held
+    #[unit("s")]
     pub step: f64,
     /// rad turned per step at most
+    #[unit("rad")]
     pub alpha_max: f64,
     /// total width of the bounding box, m
+    #[unit("m")]
     pub box_width: f64,
     /// lateral shift of the box at |α| = α_max, m
+    #[unit("m")]
     pub box_max_shift: f64,
     /// number of motion primitives N (odd)
     pub primitives: u16,
@@ -392,7 +427,7 @@ impl RobotSpec {
 }
 
 /// Which planner serves a request.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, WireEnum)]
 #[repr(u8)]
 pub enum PlannerKind {
     Astar = 0,
@@ -416,9 +451,9 @@ impl PlannerKind {
 }
 
 /// A request to plan from start to goal in a world.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::PlanRequest/v1")]
+#[layout("srs::PlanRequest/v1")]
 pub struct PlanRequest {
     pub header: Header,
     /// Chosen by the requester; the path answering it carries the same id.
@@ -426,10 +461,13 @@ pub struct PlanRequest {
     pub start: Pose,
     pub goal: Pose,
     /// m
+    #[unit("m")]
     pub position_tolerance: f64,
     /// rad
+    #[unit("rad")]
     pub heading_tolerance: f64,
     /// s of planning before the request fails
+    #[unit("s")]
     pub time_limit: f64,
     /// `PlannerKind` as u8
     pub planner: u8,
@@ -454,23 +492,27 @@ impl PlanRequest {
 
 /// One node of a path; the segment fields describe the motion primitive from this node to the next
 /// (zero on the last node).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::PathNode/v1")]
+#[layout("srs::PathNode/v1")]
 pub struct PathNode {
     pub pose: Pose,
     /// Planned time of arrival from the start, s.
+    #[unit("s")]
     pub t: f64,
     /// Turning angle α of the primitive to the next node, rad (Eq. 6).
+    #[unit("rad")]
     pub alpha: f64,
     /// Left side of that primitive's bounding box, m.
+    #[unit("m")]
     pub w_left: f64,
     /// Right side of that primitive's bounding box, m.
+    #[unit("m")]
     pub w_right: f64,
 }
 
 /// Outcome of a plan request.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, WireEnum)]
 #[repr(u8)]
 pub enum PathStatus {
     /// Nothing planned yet.
@@ -480,15 +522,17 @@ pub enum PathStatus {
 }
 
 /// A planned path, or the reason there is none.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::Path/v1")]
+#[layout("srs::Path/v1")]
 pub struct Path {
     pub header: Header,
     pub request_id: u64,
     /// Total length of the centroid path, m.
+    #[unit("m")]
     pub length: f64,
     /// Wall time the planner took, s.
+    #[unit("s")]
     pub plan_time: f64,
     /// `PathStatus` as u8.
     pub status: u8,
@@ -542,7 +586,7 @@ impl Path {
 }
 
 /// What the tracker is doing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, WireEnum)]
 #[repr(u8)]
 pub enum TrackStatus {
     Idle = 0,
@@ -563,14 +607,15 @@ impl TrackStatus {
 }
 
 /// The tracker's steering offset (Eq. 7) and status.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::Steering/v1")]
+#[layout("srs::Steering/v1")]
 pub struct Steering {
     pub header: Header,
     /// Steering offset φ of Eq. 1, clamped to the calibrated range.
     pub phi: f64,
     /// Distance of the centroid from the planned path, m.
+    #[unit("m")]
     pub cross_track: f64,
     /// Request id of the path being tracked.
     pub request_id: u64,
@@ -592,7 +637,7 @@ impl Steering {
 }
 
 /// Which controller produced a gait command.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, WireEnum)]
 #[repr(u8)]
 pub enum ControllerKind {
     OpenLoop = 0,
@@ -602,14 +647,16 @@ pub enum ControllerKind {
 }
 
 /// The gait the robot must run (Eq. 1), with the controller's learned state.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::GaitCommand/v1")]
+#[layout("srs::GaitCommand/v1")]
 pub struct GaitCommand {
     pub header: Header,
     /// Gait frequency ω/2π, Hz.
+    #[unit("Hz")]
     pub frequency: f64,
     /// Phase delay Δβ between neighbouring modules, rad.
+    #[unit("rad")]
     pub phase_delay: f64,
     /// Steering offset φ of Eq. 1.
     pub phi: f64,
@@ -622,12 +669,16 @@ pub struct GaitCommand {
     pub controller: u8,
     _reserved: u8,
     /// Duty u⁺ of module i in its positive half-period, 0..=1.
+    #[unit("ratio")]
     pub duty_pos: [f64; MAX_MODULES],
     /// Duty u⁻ of module i in its negative half-period, 0..=1.
+    #[unit("ratio")]
     pub duty_neg: [f64; MAX_MODULES],
     /// Desired positive amplitude the controller tracks, rad (0 when none).
+    #[unit("rad")]
     pub desired_pos: [f64; MAX_MODULES],
     /// Desired negative amplitude the controller tracks, rad (0 when none).
+    #[unit("rad")]
     pub desired_neg: [f64; MAX_MODULES],
 }
 message!(GaitCommand, Topic::Command);
@@ -650,7 +701,7 @@ impl GaitCommand {
 }
 
 /// Life cycle state a process reports in its heartbeat.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, WireEnum)]
 #[repr(u8)]
 pub enum RoleState {
     Starting = 0,
@@ -681,9 +732,9 @@ impl RoleState {
 }
 
 /// Liveness and counters of one process, at 10 Hz.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Layout)]
 #[repr(C)]
-#[type_name("srs::Heartbeat/v1")]
+#[layout("srs::Heartbeat/v1")]
 pub struct Heartbeat {
     pub header: Header,
     /// Role served, e.g. "link", "controller".
@@ -695,6 +746,7 @@ pub struct Heartbeat {
     pub state: u8,
     _reserved: [u8; 3],
     /// Since the process started, ns.
+    #[unit("ns")]
     pub uptime_ns: u64,
     pub msgs_in: u64,
     pub msgs_out: u64,

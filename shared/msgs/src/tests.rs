@@ -1,7 +1,8 @@
 use super::*;
 use core::mem::{align_of, size_of};
 
-/// A layout change must come with a new type-name version: update both together.
+/// A layout change changes the fingerprint (the type name's tail) by itself; pinned here so it is
+/// never unnoticed: a change of layout must come with a bump of the base version too.
 #[test]
 fn layouts_are_pinned() {
     let cases: [(&str, usize, usize, &str); 12] = [
@@ -79,18 +80,38 @@ fn layouts_are_pinned() {
         ),
     ];
     let pinned: [(&str, usize, usize, &str); 12] = [
-        ("Header", 32, 8, "srs::Header/v1"),
-        ("Telemetry", 224, 8, "srs::Telemetry/v1"),
-        ("MocapFrame", 440, 8, "srs::MocapFrame/v1"),
-        ("SnakeState", 272, 8, "srs::SnakeState/v1"),
-        ("World", 1608, 8, "srs::World/v1"),
-        ("PlanRequest", 2384, 8, "srs::PlanRequest/v1"),
-        ("Path", 14520, 8, "srs::Path/v1"),
-        ("Steering", 64, 8, "srs::Steering/v1"),
-        ("GaitCommand", 320, 8, "srs::GaitCommand/v1"),
-        ("Heartbeat", 264, 8, "srs::Heartbeat/v1"),
-        ("ControlRequest", 72, 2, "srs::ControlRequest/v1"),
-        ("ControlResponse", 4010, 2, "srs::ControlResponse/v1"),
+        ("Header", 32, 8, "srs::Header/v1-bb8b507f27f9a421"),
+        ("Telemetry", 224, 8, "srs::Telemetry/v1-5d0a9f356bc347ba"),
+        ("MocapFrame", 440, 8, "srs::MocapFrame/v1-969031436ad6fe77"),
+        ("SnakeState", 272, 8, "srs::SnakeState/v1-f2dd947313f4bb02"),
+        ("World", 1608, 8, "srs::World/v1-e3f486717c1c95c8"),
+        (
+            "PlanRequest",
+            2384,
+            8,
+            "srs::PlanRequest/v1-8b23a28300f49b06",
+        ),
+        ("Path", 14520, 8, "srs::Path/v1-397ba7d40976fee9"),
+        ("Steering", 64, 8, "srs::Steering/v1-af0a2eeb989b334d"),
+        (
+            "GaitCommand",
+            320,
+            8,
+            "srs::GaitCommand/v1-257cabb4257e8c15",
+        ),
+        ("Heartbeat", 264, 8, "srs::Heartbeat/v1-bc0b452bd919564b"),
+        (
+            "ControlRequest",
+            72,
+            2,
+            "srs::ControlRequest/v1-531268fd27a95cbf",
+        ),
+        (
+            "ControlResponse",
+            4010,
+            2,
+            "srs::ControlResponse/v1-c64bcb8cdf2cb5ed",
+        ),
     ];
     assert_eq!(cases, pinned);
 }

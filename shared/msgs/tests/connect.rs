@@ -2,7 +2,7 @@
 
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
-use srs_msgs::{Message, Telemetry, Topic};
+use srs_msgs::{Header, MAX_MODULES, Message, Pose, SnakeState, Telemetry, Topic};
 
 /// The same layout as `Telemetry`, declared as an older version.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
@@ -18,6 +18,26 @@ struct TelemetryV0 {
 #[type_name("srs::Telemetry/v1")]
 struct TelemetryGrown {
     bytes: [u64; core::mem::size_of::<Telemetry>() / 8 + 1],
+}
+
+/// `SnakeState` with `speed` and `gait_phase` swapped: same size, alignment and versioned base
+/// name. Before fingerprints iceoryx2 connected it and it read the speed as the gait phase.
+#[derive(Debug, Clone, Copy, srs_msgs::Layout)]
+#[repr(C)]
+#[layout("srs::SnakeState/v1")]
+struct SnakeStateSwapped {
+    header: Header,
+    pose: Pose,
+    gait_phase: f64,
+    speed: f64,
+    period: u32,
+    n_modules: u8,
+    pose_valid: u8,
+    amplitudes_valid: u8,
+    _reserved: u8,
+    angle: [f64; MAX_MODULES],
+    amp_pos: [f64; MAX_MODULES],
+    amp_neg: [f64; MAX_MODULES],
 }
 
 fn config(prefix: &str) -> Config {
@@ -69,6 +89,35 @@ fn other_versions_are_refused_at_connect() {
     assert_eq!(sub.receive().unwrap().unwrap().payload().n_modules, 4);
     let _ = Telemetry::zeroed();
     drop((sub, same, _publisher, service, node));
+    // SAFETY: this test's prefix is its own and its only node is gone.
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&cfg) }.unwrap();
+}
+
+#[test]
+fn a_reordered_layout_is_refused_at_connect() {
+    assert_eq!(size_of::<SnakeStateSwapped>(), size_of::<SnakeState>());
+    assert_eq!(align_of::<SnakeStateSwapped>(), align_of::<SnakeState>());
+    let prefix = format!("msgs_reorder_{}_", std::process::id());
+    let cfg = config(&prefix);
+    let node = NodeBuilder::new()
+        .config(&cfg)
+        .create::<ipc::Service>()
+        .unwrap();
+    let name = ServiceName::new(&Topic::State.service_name(0)).unwrap();
+    let service = node
+        .service_builder(&name)
+        .publish_subscribe::<SnakeState>()
+        .open_or_create()
+        .unwrap();
+    let swapped = node
+        .service_builder(&name)
+        .publish_subscribe::<SnakeStateSwapped>()
+        .open();
+    assert!(
+        matches!(swapped, Err(PublishSubscribeOpenError::IncompatibleTypes)),
+        "{swapped:?}"
+    );
+    drop((service, node));
     // SAFETY: this test's prefix is its own and its only node is gone.
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&cfg) }.unwrap();
 }

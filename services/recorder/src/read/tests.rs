@@ -98,7 +98,11 @@ fn round_trip_through_the_mcap_reader() {
                 assert_eq!(m.data[4..], telemetry(m.sequence as u64)[..]);
                 assert_eq!(m.publish_time, m.sequence as u64 * 10 * MS);
                 assert_eq!(schema.name, "srs_msgs/msg/Telemetry");
-                assert_eq!(m.channel.metadata["type_name"], "srs::Telemetry/v1");
+                assert_eq!(
+                    m.channel.metadata["type_name"],
+                    srs_msgs::type_name_of::<srs_msgs::Telemetry>()
+                );
+                assert!(m.channel.metadata["type_name"].starts_with("srs::Telemetry/v1-"));
                 assert_eq!(m.channel.metadata["layout_version"], "1");
                 assert_eq!(m.channel.metadata["snake"], "0");
             }

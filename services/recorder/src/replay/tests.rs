@@ -120,7 +120,7 @@ fn crafted() -> Vec<u8> {
             schema,
             "srs/0/telemetry",
             "cdr",
-            &meta("srs::Telemetry/v1", "1"),
+            &meta(crate::type_name(Topic::Telemetry), "1"),
         )
         .unwrap();
     let st = w
