@@ -7,8 +7,8 @@
 use std::path::Path;
 use std::process::Command;
 
-/// Every role library, the in-process closed loops, and the figures.
-const LIBRARIES: [&str; 13] = [
+/// Every role library, the in-process closed loops, the figures, and the schema generator.
+const LIBRARIES: [&str; 14] = [
     "srs-sim",
     "srs-sensing",
     "srs-controller",
@@ -22,6 +22,7 @@ const LIBRARIES: [&str; 13] = [
     "srs-plots",
     "srs-recorder",
     "srs-view",
+    "srs-schema",
 ];
 
 /// Crates a library must not reach (exact names: `iceoryx2-bb-*` is not `iceoryx2`).

@@ -14,6 +14,7 @@ mod pid_study_cmd;
 mod plan_cmd;
 mod record_cmd;
 mod replay_cmd;
+mod schema_cmd;
 mod sim_cmd;
 mod study_cmd;
 mod systemd_cmd;
@@ -160,6 +161,8 @@ enum Cmd {
     },
     /// Print the graph a pipeline declares: role → topics → roles (text), DOT or SVG.
     Graph(graph_cmd::GraphArgs),
+    /// Print the message contracts: JSON (default), `--python` module or `--c` header.
+    Schema(schema_cmd::SchemaArgs),
     /// Run the pipeline under systemd instead: install one unit per role under srs.target.
     #[command(subcommand)]
     Systemd(systemd_cmd::SystemdCmd),
@@ -264,6 +267,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Calibrate(a) => calibrate_cmd::run(&a),
         Cmd::Systemd(c) => systemd_cmd::run(&c),
         Cmd::Graph(a) => graph_cmd::run(&a),
+        Cmd::Schema(a) => schema_cmd::run(&a),
     }
 }
 
