@@ -55,6 +55,10 @@ fn read(p: Prim, b: &[u8]) -> Option<f64> {
         Prim::U16 => f64::from(u16::from_le_bytes(b.get(..2)?.try_into().ok()?)),
         Prim::U32 => f64::from(u32::from_le_bytes(b.get(..4)?.try_into().ok()?)),
         Prim::U64 => u64::from_le_bytes(b.get(..8)?.try_into().ok()?) as f64,
+        Prim::I8 => f64::from(i8::from_le_bytes(b.get(..1)?.try_into().ok()?)),
+        Prim::I16 => f64::from(i16::from_le_bytes(b.get(..2)?.try_into().ok()?)),
+        Prim::I32 => f64::from(i32::from_le_bytes(b.get(..4)?.try_into().ok()?)),
+        Prim::I64 => i64::from_le_bytes(b.get(..8)?.try_into().ok()?) as f64,
         Prim::F32 => f64::from(f32::from_le_bytes(b.get(..4)?.try_into().ok()?)),
         Prim::F64 => f64::from_le_bytes(b.get(..8)?.try_into().ok()?),
     })
@@ -65,6 +69,14 @@ fn abs_diff(p: Prim, a: &[u8], b: &[u8]) -> f64 {
         // integers: exact, also past 2^53
         (Prim::U64, _, _) => {
             let x = |s: &[u8]| u64::from_le_bytes(s[..8].try_into().unwrap_or_default());
+            if a.len() >= 8 && b.len() >= 8 {
+                x(a).abs_diff(x(b)) as f64
+            } else {
+                f64::INFINITY
+            }
+        }
+        (Prim::I64, _, _) => {
+            let x = |s: &[u8]| i64::from_le_bytes(s[..8].try_into().unwrap_or_default());
             if a.len() >= 8 && b.len() >= 8 {
                 x(a).abs_diff(x(b)) as f64
             } else {

@@ -12,40 +12,30 @@
 //! `float64[48]` (x0, y0, x1, y1, …). Padding fields are named `reserved` (ros2msg field names
 //! cannot start with `_`). A `FixedStr<N>` is a message `FixedStrN` of `uint16 len` and
 //! `uint8[N] data` (UTF-8, `len` bytes used).
+//!
+//! The definitions are made from the payloads' layouts (`srs_msgs::layout`, docs/schema.md), not
+//! kept by hand.
 
-use srs_msgs::{
-    MAX_CALIBRATION_ROWS, MAX_MARKERS, MAX_MODULES, MAX_OBSTACLES, MAX_PATH_NODES, Topic,
-};
+use srs_msgs::Topic;
+use srs_msgs::layout::{self, StructLayout};
+use std::sync::{Mutex, OnceLock};
 
-/// Primitive field types of the payloads.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Prim {
-    U8,
-    U16,
-    U32,
-    U64,
-    F32,
-    F64,
-}
+/// Primitive field types of the payloads: the layouts' own.
+pub use srs_msgs::layout::Prim;
 
-impl Prim {
-    pub const fn size(self) -> usize {
-        match self {
-            Prim::U8 => 1,
-            Prim::U16 => 2,
-            Prim::U32 | Prim::F32 => 4,
-            Prim::U64 | Prim::F64 => 8,
-        }
-    }
-    pub const fn ros2(self) -> &'static str {
-        match self {
-            Prim::U8 => "uint8",
-            Prim::U16 => "uint16",
-            Prim::U32 => "uint32",
-            Prim::U64 => "uint64",
-            Prim::F32 => "float32",
-            Prim::F64 => "float64",
-        }
+/// The ros2msg name of a primitive.
+pub const fn ros2(p: Prim) -> &'static str {
+    match p {
+        Prim::U8 => "uint8",
+        Prim::U16 => "uint16",
+        Prim::U32 => "uint32",
+        Prim::U64 => "uint64",
+        Prim::I8 => "int8",
+        Prim::I16 => "int16",
+        Prim::I32 => "int32",
+        Prim::I64 => "int64",
+        Prim::F32 => "float32",
+        Prim::F64 => "float64",
     }
 }
 
@@ -73,252 +63,80 @@ pub struct Def {
     pub fields: &'static [Field],
 }
 
-const fn p(name: &'static str, t: Prim) -> Field {
-    Field {
-        name,
-        ty: Ty::Prim(t),
-    }
-}
-const fn a(name: &'static str, t: Prim, n: usize) -> Field {
-    Field {
-        name,
-        ty: Ty::Array(t, n),
-    }
-}
-const fn m(name: &'static str, d: &'static Def) -> Field {
-    Field {
-        name,
-        ty: Ty::Msg(d),
-    }
-}
-const fn ma(name: &'static str, d: &'static Def, n: usize) -> Field {
-    Field {
-        name,
-        ty: Ty::MsgArray(d, n),
-    }
+/// The definitions made so far, by name: each is made once and lives for the process.
+fn made() -> &'static Mutex<Vec<&'static Def>> {
+    static MADE: OnceLock<Mutex<Vec<&'static Def>>> = OnceLock::new();
+    MADE.get_or_init(|| Mutex::new(Vec::new()))
 }
 
-use Prim::{F32, F64, U8, U16, U32, U64};
+fn intern(name: String, fields: Vec<Field>) -> &'static Def {
+    let mut made = made().lock().unwrap_or_else(|p| p.into_inner());
+    if let Some(d) = made.iter().find(|d| d.name == name) {
+        return d;
+    }
+    let d: &'static Def = Box::leak(Box::new(Def {
+        name: Box::leak(name.into_boxed_str()),
+        fields: Box::leak(fields.into_boxed_slice()),
+    }));
+    made.push(d);
+    d
+}
 
-pub static HEADER: Def = Def {
-    name: "Header",
-    fields: &[
-        p("snake", U16),
-        a("reserved", U8, 6),
-        p("seq", U64),
-        p("stamp_ns", U64),
-        p("origin_ns", U64),
-    ],
-};
-pub static POSE: Def = Def {
-    name: "Pose",
-    fields: &[p("x", F64), p("y", F64), p("theta", F64)],
-};
-pub static CIRCLE: Def = Def {
-    name: "Circle",
-    fields: &[p("x", F64), p("y", F64), p("r", F64)],
-};
-pub static WORLD_SPEC: Def = Def {
-    name: "WorldSpec",
-    fields: &[
-        a("arena_min", F64, 2),
-        a("arena_max", F64, 2),
-        p("n_obstacles", U16),
-        a("reserved", U8, 6),
-        ma("obstacles", &CIRCLE, MAX_OBSTACLES),
-    ],
-};
-pub static CALIBRATION_ROW: Def = Def {
-    name: "CalibrationRow",
-    fields: &[
-        p("phi", F64),
-        p("speed", F64),
-        p("left", F64),
-        p("right", F64),
-        p("radius", F64),
-    ],
-};
-pub static ROBOT_SPEC: Def = Def {
-    name: "RobotSpec",
-    fields: &[
-        p("speed", F64),
-        p("step", F64),
-        p("alpha_max", F64),
-        p("box_width", F64),
-        p("box_max_shift", F64),
-        p("primitives", U16),
-        p("n_calibration", U16),
-        a("reserved", U8, 4),
-        ma("calibration", &CALIBRATION_ROW, MAX_CALIBRATION_ROWS),
-    ],
-};
-pub static PATH_NODE: Def = Def {
-    name: "PathNode",
-    fields: &[
-        m("pose", &POSE),
-        p("t", F64),
-        p("alpha", F64),
-        p("w_left", F64),
-        p("w_right", F64),
-    ],
-};
-pub static FIXED_STR_30: Def = Def {
-    name: "FixedStr30",
-    fields: &[p("len", U16), a("data", U8, 30)],
-};
-pub static FIXED_STR_118: Def = Def {
-    name: "FixedStr118",
-    fields: &[p("len", U16), a("data", U8, 118)],
-};
-pub static FIXED_STR_126: Def = Def {
-    name: "FixedStr126",
-    fields: &[p("len", U16), a("data", U8, 126)],
-};
+/// `FixedStrN`: `uint16 len`, `uint8[N] data`.
+fn fixed_str(n: usize) -> &'static Def {
+    intern(
+        format!("FixedStr{n}"),
+        vec![
+            Field {
+                name: "len",
+                ty: Ty::Prim(Prim::U16),
+            },
+            Field {
+                name: "data",
+                ty: Ty::Array(Prim::U8, n),
+            },
+        ],
+    )
+}
 
-pub static TELEMETRY: Def = Def {
-    name: "Telemetry",
-    fields: &[
-        m("header", &HEADER),
-        p("n_modules", U8),
-        p("link_up", U8),
-        p("vented", U8),
-        a("reserved", U8, 5),
-        p("cmd_seq", U64),
-        p("robot_time_ns", U64),
-        p("gait_phase", F64),
-        a("angle", F64, MAX_MODULES),
-        a("raw", U16, MAX_MODULES),
-        a("duty_a", F32, MAX_MODULES),
-        a("duty_b", F32, MAX_MODULES),
-        p("rssi_dbm", F32),
-        p("loss", F32),
-        p("rtt_ns", U64),
-    ],
-};
-pub static MOCAP_FRAME: Def = Def {
-    name: "MocapFrame",
-    fields: &[
-        m("header", &HEADER),
-        p("capture_ns", U64),
-        p("frame", U64),
-        p("n_markers", U16),
-        a("reserved", U8, 6),
-        a("markers", F64, 2 * MAX_MARKERS),
-    ],
-};
-pub static SNAKE_STATE: Def = Def {
-    name: "SnakeState",
-    fields: &[
-        m("header", &HEADER),
-        m("pose", &POSE),
-        p("speed", F64),
-        p("gait_phase", F64),
-        p("period", U32),
-        p("n_modules", U8),
-        p("pose_valid", U8),
-        p("amplitudes_valid", U8),
-        p("reserved", U8),
-        a("angle", F64, MAX_MODULES),
-        a("amp_pos", F64, MAX_MODULES),
-        a("amp_neg", F64, MAX_MODULES),
-    ],
-};
-pub static WORLD: Def = Def {
-    name: "World",
-    fields: &[m("header", &HEADER), m("world", &WORLD_SPEC)],
-};
-pub static PLAN_REQUEST: Def = Def {
-    name: "PlanRequest",
-    fields: &[
-        m("header", &HEADER),
-        p("request_id", U64),
-        m("start", &POSE),
-        m("goal", &POSE),
-        p("position_tolerance", F64),
-        p("heading_tolerance", F64),
-        p("time_limit", F64),
-        p("planner", U8),
-        a("reserved", U8, 7),
-        m("robot", &ROBOT_SPEC),
-        m("world", &WORLD_SPEC),
-    ],
-};
-pub static PATH: Def = Def {
-    name: "Path",
-    fields: &[
-        m("header", &HEADER),
-        p("request_id", U64),
-        p("length", F64),
-        p("plan_time", F64),
-        p("status", U8),
-        p("planner", U8),
-        p("n_nodes", U16),
-        a("reserved", U8, 4),
-        m("reason", &FIXED_STR_118),
-        ma("nodes", &PATH_NODE, MAX_PATH_NODES),
-    ],
-};
-pub static STEERING: Def = Def {
-    name: "Steering",
-    fields: &[
-        m("header", &HEADER),
-        p("phi", F64),
-        p("cross_track", F64),
-        p("request_id", U64),
-        p("waypoint", U16),
-        p("n_waypoints", U16),
-        p("status", U8),
-        a("reserved", U8, 3),
-    ],
-};
-pub static GAIT_COMMAND: Def = Def {
-    name: "GaitCommand",
-    fields: &[
-        m("header", &HEADER),
-        p("frequency", F64),
-        p("phase_delay", F64),
-        p("phi", F64),
-        p("iteration", U32),
-        p("n_modules", U8),
-        p("enable", U8),
-        p("controller", U8),
-        p("reserved", U8),
-        a("duty_pos", F64, MAX_MODULES),
-        a("duty_neg", F64, MAX_MODULES),
-        a("desired_pos", F64, MAX_MODULES),
-        a("desired_neg", F64, MAX_MODULES),
-    ],
-};
-pub static HEARTBEAT: Def = Def {
-    name: "Heartbeat",
-    fields: &[
-        m("header", &HEADER),
-        m("role", &FIXED_STR_30),
-        m("implementation", &FIXED_STR_30),
-        p("pid", U32),
-        p("state", U8),
-        a("reserved", U8, 3),
-        p("uptime_ns", U64),
-        p("msgs_in", U64),
-        p("msgs_out", U64),
-        p("errors", U64),
-        m("last_error", &FIXED_STR_126),
-    ],
-};
+/// The definition of a layout (`srs_msgs::layout`, from `#[derive(Layout)]`): fields in layout
+/// order, `_reserved` renamed `reserved`, nested arrays flattened.
+pub fn def_from(l: &'static StructLayout) -> &'static Def {
+    if let Some(d) = made()
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .iter()
+        .find(|d| d.name == l.rust_name)
+    {
+        return d;
+    }
+    let fields = l
+        .fields
+        .iter()
+        .map(|f| {
+            let (elem, dims) = f.ty.element();
+            let n: usize = dims.iter().product();
+            let ty = match (elem, dims.is_empty()) {
+                (layout::Ty::Prim(p), true) => Ty::Prim(*p),
+                (layout::Ty::Prim(p), false) => Ty::Array(*p, n),
+                (layout::Ty::Struct(s), true) => Ty::Msg(def_from(s)),
+                (layout::Ty::Struct(s), false) => Ty::MsgArray(def_from(s), n),
+                (layout::Ty::Str(c), true) => Ty::Msg(fixed_str(*c)),
+                (layout::Ty::Str(c), false) => Ty::MsgArray(fixed_str(*c), n),
+                (layout::Ty::Array(..), _) => unreachable!("element() strips every array"),
+            };
+            Field {
+                name: if f.is_reserved() { "reserved" } else { f.name },
+                ty,
+            }
+        })
+        .collect();
+    intern(l.rust_name.to_owned(), fields)
+}
 
 /// The definition of a topic's payload.
 pub fn def_of(topic: Topic) -> &'static Def {
-    match topic {
-        Topic::Telemetry => &TELEMETRY,
-        Topic::Mocap => &MOCAP_FRAME,
-        Topic::State => &SNAKE_STATE,
-        Topic::World => &WORLD,
-        Topic::PlanRequest => &PLAN_REQUEST,
-        Topic::Path => &PATH,
-        Topic::Steering => &STEERING,
-        Topic::Command => &GAIT_COMMAND,
-        Topic::Heartbeat => &HEARTBEAT,
-    }
+    def_from(srs_msgs::with_payload!(topic, M => layout::layout_of::<M>()))
 }
 
 /// The MCAP schema name of a topic's payload, e.g. `srs_msgs/msg/Telemetry`.
@@ -374,8 +192,8 @@ fn body(d: &Def) -> String {
     let mut s = String::new();
     for f in d.fields {
         let ty = match f.ty {
-            Ty::Prim(p) => p.ros2().to_owned(),
-            Ty::Array(p, n) => format!("{}[{n}]", p.ros2()),
+            Ty::Prim(p) => ros2(p).to_owned(),
+            Ty::Array(p, n) => format!("{}[{n}]", ros2(p)),
             Ty::Msg(m) => format!("srs_msgs/{}", m.name),
             Ty::MsgArray(m, n) => format!("srs_msgs/{}[{n}]", m.name),
         };

@@ -109,6 +109,12 @@ fn sample(topic: Topic, k: &mut u64) -> (Vec<u8>, BTreeMap<String, Vec<Value>>) 
                     dst.copy_from_slice(&(*k * 1_000_000_007).to_le_bytes());
                     json!(*k * 1_000_000_007)
                 }
+                // No payload has a signed integer field yet; negative values when one does.
+                Prim::I8 | Prim::I16 | Prim::I32 | Prim::I64 => {
+                    let v = -(*k as i64 % 100);
+                    dst.copy_from_slice(&v.to_le_bytes()[..prim.size()]);
+                    json!(v)
+                }
                 Prim::F32 => {
                     dst.copy_from_slice(&(*k as f32 + 0.5).to_le_bytes());
                     json!(*k as f64 + 0.5)

@@ -51,81 +51,81 @@ macro_rules! at {
 
 #[test]
 fn telemetry() {
-    exact::<Telemetry>(&TELEMETRY);
-    at!(Telemetry, TELEMETRY, header.seq);
-    at!(Telemetry, TELEMETRY, header.origin_ns);
-    at!(Telemetry, TELEMETRY, vented);
-    at!(Telemetry, TELEMETRY, cmd_seq);
-    at!(Telemetry, TELEMETRY, angle);
-    at!(Telemetry, TELEMETRY, raw);
-    at!(Telemetry, TELEMETRY, duty_b);
-    at!(Telemetry, TELEMETRY, rtt_ns);
+    exact::<Telemetry>(def_of(Topic::Telemetry));
+    at!(Telemetry, def_of(Topic::Telemetry), header.seq);
+    at!(Telemetry, def_of(Topic::Telemetry), header.origin_ns);
+    at!(Telemetry, def_of(Topic::Telemetry), vented);
+    at!(Telemetry, def_of(Topic::Telemetry), cmd_seq);
+    at!(Telemetry, def_of(Topic::Telemetry), angle);
+    at!(Telemetry, def_of(Topic::Telemetry), raw);
+    at!(Telemetry, def_of(Topic::Telemetry), duty_b);
+    at!(Telemetry, def_of(Topic::Telemetry), rtt_ns);
 }
 
 #[test]
 fn mocap_frame() {
-    exact::<MocapFrame>(&MOCAP_FRAME);
-    at!(MocapFrame, MOCAP_FRAME, n_markers);
-    at!(MocapFrame, MOCAP_FRAME, markers);
+    exact::<MocapFrame>(def_of(Topic::Mocap));
+    at!(MocapFrame, def_of(Topic::Mocap), n_markers);
+    at!(MocapFrame, def_of(Topic::Mocap), markers);
 }
 
 #[test]
 fn snake_state() {
-    exact::<SnakeState>(&SNAKE_STATE);
-    at!(SnakeState, SNAKE_STATE, pose.theta);
-    at!(SnakeState, SNAKE_STATE, period);
-    at!(SnakeState, SNAKE_STATE, amplitudes_valid);
-    at!(SnakeState, SNAKE_STATE, amp_neg);
+    exact::<SnakeState>(def_of(Topic::State));
+    at!(SnakeState, def_of(Topic::State), pose.theta);
+    at!(SnakeState, def_of(Topic::State), period);
+    at!(SnakeState, def_of(Topic::State), amplitudes_valid);
+    at!(SnakeState, def_of(Topic::State), amp_neg);
 }
 
 #[test]
 fn world() {
-    exact::<World>(&WORLD);
+    exact::<World>(def_of(Topic::World));
     assert_eq!(
-        offset(&WORLD, "world.obstacles[63].r"),
+        offset(def_of(Topic::World), "world.obstacles[63].r"),
         size_of::<World>() - 8
     );
 }
 
 #[test]
 fn plan_request() {
-    exact::<PlanRequest>(&PLAN_REQUEST);
-    at!(PlanRequest, PLAN_REQUEST, goal.theta);
-    at!(PlanRequest, PLAN_REQUEST, planner);
-    at!(PlanRequest, PLAN_REQUEST, robot.primitives);
-    at!(PlanRequest, PLAN_REQUEST, robot.n_calibration);
-    at!(PlanRequest, PLAN_REQUEST, world.n_obstacles);
+    exact::<PlanRequest>(def_of(Topic::PlanRequest));
+    at!(PlanRequest, def_of(Topic::PlanRequest), goal.theta);
+    at!(PlanRequest, def_of(Topic::PlanRequest), planner);
+    at!(PlanRequest, def_of(Topic::PlanRequest), robot.primitives);
+    at!(PlanRequest, def_of(Topic::PlanRequest), robot.n_calibration);
+    at!(PlanRequest, def_of(Topic::PlanRequest), world.n_obstacles);
 }
 
 #[test]
 fn path() {
-    exact::<Path>(&PATH);
-    at!(Path, PATH, n_nodes);
-    at!(Path, PATH, reason);
-    at!(Path, PATH, nodes);
+    exact::<Path>(def_of(Topic::Path));
+    at!(Path, def_of(Topic::Path), n_nodes);
+    at!(Path, def_of(Topic::Path), reason);
+    at!(Path, def_of(Topic::Path), nodes);
 }
 
 #[test]
 fn steering() {
-    exact::<Steering>(&STEERING);
-    at!(Steering, STEERING, status);
+    exact::<Steering>(def_of(Topic::Steering));
+    at!(Steering, def_of(Topic::Steering), status);
 }
 
 #[test]
 fn gait_command() {
-    exact::<GaitCommand>(&GAIT_COMMAND);
-    at!(GaitCommand, GAIT_COMMAND, iteration);
-    at!(GaitCommand, GAIT_COMMAND, controller);
-    at!(GaitCommand, GAIT_COMMAND, desired_neg);
+    exact::<GaitCommand>(def_of(Topic::Command));
+    at!(GaitCommand, def_of(Topic::Command), iteration);
+    at!(GaitCommand, def_of(Topic::Command), controller);
+    at!(GaitCommand, def_of(Topic::Command), desired_neg);
 }
 
 #[test]
 fn heartbeat() {
-    exact::<Heartbeat>(&HEARTBEAT);
-    at!(Heartbeat, HEARTBEAT, implementation);
-    at!(Heartbeat, HEARTBEAT, pid);
-    at!(Heartbeat, HEARTBEAT, uptime_ns);
-    at!(Heartbeat, HEARTBEAT, last_error);
+    exact::<Heartbeat>(def_of(Topic::Heartbeat));
+    at!(Heartbeat, def_of(Topic::Heartbeat), implementation);
+    at!(Heartbeat, def_of(Topic::Heartbeat), pid);
+    at!(Heartbeat, def_of(Topic::Heartbeat), uptime_ns);
+    at!(Heartbeat, def_of(Topic::Heartbeat), last_error);
 }
 
 #[test]
@@ -147,7 +147,7 @@ fn schema_text_is_valid_ros2msg() {
             assert!(ok, "{line}: field name");
         }
     }
-    let text = PATH.ros2msg();
+    let text = def_of(Topic::Path).ros2msg();
     assert!(text.starts_with("srs_msgs/Header header\nuint64 request_id\n"));
     assert_eq!(text.matches("MSG: ").count(), 4, "{text}");
     assert!(text.contains(&format!("{}\nMSG: srs_msgs/PathNode\n", "=".repeat(80))));
