@@ -9,7 +9,8 @@ mod live;
 mod loadtest;
 mod navigate_cmd;
 mod outcome;
-mod outfile;
+// Output files: the harness writes them too, so the module lives there.
+use srs_harness::outfile;
 mod pid_study_cmd;
 mod plan_cmd;
 mod record_cmd;

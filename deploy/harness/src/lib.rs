@@ -7,6 +7,7 @@ pub mod control;
 pub mod live;
 pub mod loadtest;
 pub mod navigate;
+pub mod outfile;
 pub mod ps;
 pub mod recording;
 pub mod replay;

@@ -1,4 +1,4 @@
-//! Every output file of `srs` is written here: whole or not at all, and errors name the file.
+//! Every output file of `srs` and its engines is written here: whole or not at all, and errors name the file.
 //!
 //! The bytes go to a new temporary file in the same directory (created exclusively, never
 //! through a symlink), are synced, and the temporary is renamed over the target. A full disk, a
