@@ -16,7 +16,7 @@
 //! | 12 | 4 | payload alignment, bytes |
 //! | 16 | 16 | iceoryx2 id of the publisher that sent the sample at its station |
 //! | 32 | S | station the sample was published at |
-//! | 32+S | L | iceoryx2 type name, e.g. `srs::SnakeState/v1` |
+//! | 32+S | L | iceoryx2 type name, e.g. `srs::SnakeState/v1-f2dd947313f4bb02` |
 
 use srs_msgs::Header;
 
@@ -286,7 +286,11 @@ mod tests {
     #[test]
     fn envelope_round_trips() {
         let l = Layout::of::<SnakeState>();
-        assert_eq!(l.type_name, "srs::SnakeState/v1");
+        assert!(
+            l.type_name.starts_with("srs::SnakeState/v1-"),
+            "{}",
+            l.type_name
+        );
         let e = Envelope::new("lab-a", l, 0x0123_4567_89ab_cdef_0011_2233_4455_6677);
         let b = e.encode().unwrap();
         assert_eq!(&b[..4], b"SRSB");
