@@ -31,5 +31,5 @@ pub use payload::{
 };
 pub use xbee::{
     Decoder, DecoderStats, EncodeError, Frame, Mode, ParseError, ReceivePacket, Rx16,
-    TransmitRequest, TransmitStatus, Tx16,
+    TransmitRequest, TransmitStatus, Tx16, Tx16Status,
 };

@@ -50,6 +50,8 @@ pub mod frame_type {
     pub const TRANSMIT_STATUS: u8 = 0x8B;
     /// 0x01 legacy 802.15.4 TX Request with 16-bit address.
     pub const TX16: u8 = 0x01;
+    /// 0x89 legacy 802.15.4 TX Status (radio → host), answers a 0x01 with a non-zero frame id.
+    pub const TX16_STATUS: u8 = 0x89;
     /// 0x81 legacy 802.15.4 RX Packet with 16-bit address.
     pub const RX16: u8 = 0x81;
 }
@@ -123,7 +125,7 @@ impl TransmitStatus {
 /// 0x01 legacy 802.15.4 TX Request to a 16-bit address.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Tx16<'a> {
-    /// Non-zero asks for a TX status.
+    /// Non-zero asks the radio for a 0x89 TX Status with this id.
     pub frame_id: u8,
     /// Destination 16-bit address (0xFFFF broadcast).
     pub dest16: u16,
@@ -131,6 +133,44 @@ pub struct Tx16<'a> {
     pub options: u8,
     /// RF data.
     pub data: &'a [u8],
+}
+
+/// 0x89 legacy 802.15.4 TX Status: the outcome of a 0x01 TX16 (or 0x00 TX64) request with a
+/// non-zero frame id. Unlike 0x8B it carries no address, retries or discovery: only the status.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Tx16Status {
+    /// Frame id of the request this answers.
+    pub frame_id: u8,
+    /// Status: [`Tx16Status::SUCCESS`], [`Tx16Status::NO_ACK`], [`Tx16Status::CCA_FAILURE`],
+    /// [`Tx16Status::PURGED`]; newer firmware reports other codes too, kept as they came.
+    pub status: u8,
+}
+
+impl Tx16Status {
+    /// The remote radio acknowledged the frame (a broadcast always reports this).
+    pub const SUCCESS: u8 = 0x00;
+    /// Every MAC retry expired without an acknowledgement.
+    pub const NO_ACK: u8 = 0x01;
+    /// Clear channel assessment failed: the channel stayed busy.
+    pub const CCA_FAILURE: u8 = 0x02;
+    /// Purged: an indirect message the remote never polled for (coordinator with CE = 1).
+    pub const PURGED: u8 = 0x03;
+
+    /// Status 0: the remote radio acknowledged the frame.
+    pub const fn delivered(&self) -> bool {
+        self.status == Self::SUCCESS
+    }
+
+    /// Digi's name of the status, for logs.
+    pub const fn status_name(&self) -> &'static str {
+        match self.status {
+            Self::SUCCESS => "success",
+            Self::NO_ACK => "no ACK received",
+            Self::CCA_FAILURE => "CCA failure",
+            Self::PURGED => "purged",
+            _ => "other status",
+        }
+    }
 }
 
 /// 0x81 legacy 802.15.4 RX Packet from a 16-bit address.
@@ -164,6 +204,8 @@ pub enum Frame<'a> {
     TransmitStatus(TransmitStatus),
     /// 0x01
     Tx16(Tx16<'a>),
+    /// 0x89
+    Tx16Status(Tx16Status),
     /// 0x81
     Rx16(Rx16<'a>),
     /// Any other frame type (modem status, AT command and response, …), fields unparsed.
@@ -182,14 +224,14 @@ pub enum Frame<'a> {
 pub enum ParseError {
     /// Length 0: not even a frame type byte.
     Empty,
-    /// Frame data shorter than the fixed fields of its type (or, for the fixed-size 0x8B,
-    /// not exactly its size).
+    /// Frame data shorter than the fixed fields of its type (or, for the fixed-size 0x8B and
+    /// 0x89, not exactly their size).
     BadLength {
         /// Frame type byte.
         frame_type: u8,
         /// Frame data length received, type byte included.
         len: usize,
-        /// Length the type requires (minimum, or exact for 0x8B).
+        /// Length the type requires (minimum, or exact for 0x8B and 0x89).
         expected: usize,
     },
 }
@@ -345,6 +387,13 @@ impl<'a> Frame<'a> {
                     data: &f[4..],
                 })
             }
+            frame_type::TX16_STATUS => {
+                need(3, true)?;
+                Frame::Tx16Status(Tx16Status {
+                    frame_id: f[0],
+                    status: f[1],
+                })
+            }
             frame_type::RX16 => {
                 need(5, false)?;
                 Frame::Rx16(Rx16 {
@@ -368,6 +417,7 @@ impl<'a> Frame<'a> {
             Frame::ReceivePacket(_) => frame_type::RECEIVE_PACKET,
             Frame::TransmitStatus(_) => frame_type::TRANSMIT_STATUS,
             Frame::Tx16(_) => frame_type::TX16,
+            Frame::Tx16Status(_) => frame_type::TX16_STATUS,
             Frame::Rx16(_) => frame_type::RX16,
             Frame::Other { frame_type, .. } => *frame_type,
         }
@@ -380,7 +430,7 @@ impl<'a> Frame<'a> {
             Frame::ReceivePacket(r) => Some(r.data),
             Frame::Tx16(t) => Some(t.data),
             Frame::Rx16(r) => Some(r.data),
-            Frame::TransmitStatus(_) | Frame::Other { .. } => None,
+            Frame::TransmitStatus(_) | Frame::Tx16Status(_) | Frame::Other { .. } => None,
         }
     }
 
@@ -415,6 +465,10 @@ impl<'a> Frame<'a> {
                     .put(&t.dest16.to_be_bytes())
                     .put(&[t.options]),
                 t.data,
+            ),
+            Frame::Tx16Status(s) => (
+                Head::new(frame_type::TX16_STATUS).put(&[s.frame_id, s.status]),
+                &[],
             ),
             Frame::Rx16(r) => (
                 Head::new(frame_type::RX16)

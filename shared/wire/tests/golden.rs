@@ -3,7 +3,7 @@
 use srs_wire::xbee::{BROADCAST64, MAX_FRAME_DATA, UNKNOWN16, checksum};
 use srs_wire::{
     Decoder, DecoderStats, EncodeError, Frame, Mode, ParseError, ReceivePacket, Rx16,
-    TransmitRequest, TransmitStatus, Tx16,
+    TransmitRequest, TransmitStatus, Tx16, Tx16Status,
 };
 
 /// Digi's 0x10 example, mode 1.
@@ -401,4 +401,113 @@ fn rf_data_and_frame_type() {
     assert_eq!(tx_example().frame_data_len(), 22);
     assert_eq!(Frame::max_wire_len(22, Mode::Unescaped), 26);
     assert!(Frame::max_wire_len(22, Mode::Escaped) >= TX_MODE2.len());
+}
+
+/// Digi's 0x89 TX Status example (XBee 802.15.4 user guide): frame id 1, status 0 (success).
+const TX16_STATUS_SUCCESS: [u8; 7] = [0x7E, 0x00, 0x03, 0x89, 0x01, 0x00, 0x75];
+
+fn tx16_status(frame_id: u8, status: u8) -> Frame<'static> {
+    Frame::Tx16Status(Tx16Status { frame_id, status })
+}
+
+#[test]
+fn digi_tx16_status_encodes_and_decodes_in_both_modes() {
+    let f = tx16_status(0x01, Tx16Status::SUCCESS);
+    assert_eq!(checksum(&TX16_STATUS_SUCCESS[3..6]), 0x75);
+    for mode in [Mode::Unescaped, Mode::Escaped] {
+        // Nothing in it needs escaping: the same bytes in mode 2.
+        assert_eq!(encode(&f, mode), TX16_STATUS_SUCCESS, "{mode:?}");
+        let (frames, stats) = decode_all(mode, &TX16_STATUS_SUCCESS);
+        assert_eq!(frames, [format!("{f:?}")], "{mode:?}");
+        assert_eq!(stats.frames_ok, 1);
+        assert_eq!(stats.dropped(), 0);
+    }
+    let Frame::Tx16Status(s) = f else {
+        unreachable!()
+    };
+    assert!(s.delivered());
+    assert_eq!(s.status_name(), "success");
+    assert_eq!(f.frame_type(), 0x89);
+    assert_eq!(f.rf_data(), None);
+    assert_eq!(f.frame_data_len(), 3);
+}
+
+#[test]
+fn tx16_statuses_of_the_802_15_4_guide() {
+    // Status byte 1 no ACK, 2 CCA failure, 3 purged; checksum 0xFF - (0x89 + id + status).
+    let cases: [(u8, [u8; 7], &str); 3] = [
+        (
+            1,
+            [0x7E, 0x00, 0x03, 0x89, 0x01, 0x01, 0x74],
+            "no ACK received",
+        ),
+        (2, [0x7E, 0x00, 0x03, 0x89, 0x01, 0x02, 0x73], "CCA failure"),
+        (3, [0x7E, 0x00, 0x03, 0x89, 0x01, 0x03, 0x72], "purged"),
+    ];
+    for (status, wire, name) in cases {
+        let f = tx16_status(0x01, status);
+        assert_eq!(encode(&f, Mode::Unescaped), wire);
+        let mut dec = Decoder::new(Mode::Unescaped);
+        let mut got = None;
+        dec.push_slice(&wire, |f| {
+            if let Frame::Tx16Status(s) = f {
+                got = Some(s);
+            }
+        });
+        let s = got.expect("a 0x89");
+        assert_eq!((s.frame_id, s.status), (1, status));
+        assert!(!s.delivered(), "{name}");
+        assert_eq!(s.status_name(), name);
+    }
+    assert_eq!(
+        Tx16Status {
+            frame_id: 1,
+            status: 0x21
+        }
+        .status_name(),
+        "other status"
+    );
+}
+
+#[test]
+fn tx16_status_escapes_its_frame_id_and_checksum_in_mode2() {
+    // Frame id 0x13 (XOFF): 0x89 + 0x13 + 0x01 = 0x9D, checksum 0x62.
+    let f = tx16_status(0x13, 0x01);
+    assert_eq!(
+        encode(&f, Mode::Unescaped),
+        [0x7E, 0x00, 0x03, 0x89, 0x13, 0x01, 0x62]
+    );
+    let escaped = [0x7E, 0x00, 0x03, 0x89, 0x7D, 0x33, 0x01, 0x62];
+    assert_eq!(encode(&f, Mode::Escaped), escaped);
+    assert_eq!(decode_all(Mode::Escaped, &escaped).0, [format!("{f:?}")]);
+    // Frame id 0xF8, success: the checksum is 0x7E itself, sent as 7D 5E.
+    let f = tx16_status(0xF8, 0x00);
+    let escaped = [0x7E, 0x00, 0x03, 0x89, 0xF8, 0x00, 0x7D, 0x5E];
+    assert_eq!(encode(&f, Mode::Escaped), escaped);
+    let (frames, stats) = decode_all(Mode::Escaped, &escaped);
+    assert_eq!(frames, [format!("{f:?}")]);
+    assert_eq!(stats.frames_ok, 1);
+}
+
+#[test]
+fn tx16_status_has_a_fixed_size() {
+    for data in [&[0x89u8, 1][..], &[0x89, 1, 0, 0]] {
+        assert_eq!(
+            Frame::parse(data),
+            Err(ParseError::BadLength {
+                frame_type: 0x89,
+                len: data.len(),
+                expected: 3
+            })
+        );
+    }
+    // A good checksum around a short 0x89 is counted malformed, and the next frame is kept.
+    let body = [0x89, 0x01];
+    let mut bytes = vec![0x7E, 0x00, 0x02];
+    bytes.extend_from_slice(&body);
+    bytes.push(checksum(&body));
+    bytes.extend_from_slice(&TX16_STATUS_SUCCESS);
+    let (frames, stats) = decode_all(Mode::Unescaped, &bytes);
+    assert_eq!(frames.len(), 1);
+    assert_eq!((stats.malformed, stats.frames_ok), (1, 1));
 }

@@ -3,7 +3,9 @@
 
 use proptest::prelude::*;
 use srs_wire::xbee::frame_type;
-use srs_wire::{Decoder, Frame, Mode, ReceivePacket, Rx16, TransmitRequest, TransmitStatus, Tx16};
+use srs_wire::{
+    Decoder, Frame, Mode, ReceivePacket, Rx16, TransmitRequest, TransmitStatus, Tx16, Tx16Status,
+};
 
 /// An owned frame, so expected and decoded frames can be compared after the decoder moved on.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,6 +36,10 @@ enum Owned {
         d16: u16,
         opt: u8,
         data: Vec<u8>,
+    },
+    Tx16Status {
+        id: u8,
+        status: u8,
     },
     Rx16 {
         s16: u16,
@@ -95,6 +101,10 @@ impl Owned {
                 options: *opt,
                 data,
             }),
+            Owned::Tx16Status { id, status } => Frame::Tx16Status(Tx16Status {
+                frame_id: *id,
+                status: *status,
+            }),
             Owned::Rx16 {
                 s16,
                 rssi,
@@ -142,6 +152,10 @@ impl Owned {
                 opt: t.options,
                 data: t.data.to_vec(),
             },
+            Frame::Tx16Status(s) => Owned::Tx16Status {
+                id: s.frame_id,
+                status: s.status,
+            },
             Frame::Rx16(r) => Owned::Rx16 {
                 s16: r.src16,
                 rssi: r.rssi,
@@ -188,6 +202,7 @@ fn frame() -> impl Strategy<Value = Owned> {
         frame_type::RECEIVE_PACKET,
         frame_type::TRANSMIT_STATUS,
         frame_type::TX16,
+        frame_type::TX16_STATUS,
         frame_type::RX16,
     ];
     prop_oneof![
@@ -222,6 +237,7 @@ fn frame() -> impl Strategy<Value = Owned> {
             opt,
             data
         }),
+        (byte(), byte()).prop_map(|(id, status)| Owned::Tx16Status { id, status }),
         (any::<u16>(), byte(), byte(), data()).prop_map(|(s16, rssi, opt, data)| Owned::Rx16 {
             s16,
             rssi,

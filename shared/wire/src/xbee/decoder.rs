@@ -25,8 +25,8 @@ pub struct DecoderStats {
     pub unknown_type: u64,
     /// Mode 2 escapes that did not decode to one of the four escaped bytes, dropped.
     pub bad_escape: u64,
-    /// Frames with a good checksum but too short (or, for 0x8B, not exactly as long) for their
-    /// type, or of length 0, dropped.
+    /// Frames with a good checksum but too short (or, for 0x8B and 0x89, not exactly as long)
+    /// for their type, or of length 0, dropped.
     pub malformed: u64,
 }
 
