@@ -186,6 +186,9 @@ impl RadioLink {
                 Frame::ReceivePacket(r) => payloads.push((r.data.to_vec(), None)),
                 Frame::Rx16(r) => payloads.push((r.data.to_vec(), Some(r.rssi_dbm() as f32))),
                 Frame::TransmitRequest(t) => payloads.push((t.data.to_vec(), None)),
+                // Commands go out with frame id 0, which asks for no status; one that comes
+                // anyway (0x8B for a 0x10, 0x89 for a legacy 0x01) is counted, nothing more.
+                Frame::TransmitStatus(_) | Frame::Tx16Status(_) => self.stats.other_frames += 1,
                 _ => self.stats.other_frames += 1,
             }
         }
@@ -381,6 +384,31 @@ mod tests {
             "garbage counted: {:?}",
             link.decoder_stats()
         );
+        // Transmit statuses of either kind between telemetry frames are counted, and cost
+        // the telemetry nothing.
+        let mut bytes = Vec::new();
+        let mut buf = [0u8; 32];
+        for (seq, f) in [4, 5].into_iter().zip([
+            Frame::TransmitStatus(srs_wire::TransmitStatus {
+                frame_id: 1,
+                dest16: 0xFFFE,
+                retries: 0,
+                delivery: 0x21,
+                discovery: 0,
+            }),
+            Frame::Tx16Status(srs_wire::Tx16Status {
+                frame_id: 1,
+                status: srs_wire::Tx16Status::NO_ACK,
+            }),
+        ]) {
+            let n = f.encode(Mode::Escaped, &mut buf).unwrap();
+            bytes.extend_from_slice(&buf[..n]);
+            bytes.extend(robot_frame(seq, 1, Mode::Escaped));
+        }
+        let t = link.on_bytes(&bytes, 5_500_000, 7);
+        assert_eq!(t.len(), 2, "both telemetry frames around the statuses");
+        assert_eq!(link.stats().other_frames, 2);
+        assert_eq!(link.stats().bad_payload, 0);
         // Any byte soup is survived.
         let soup: Vec<u8> = (0..5000u32)
             .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
