@@ -218,6 +218,24 @@ pub fn disconnect() -> Vec<u8> {
     datagram(natnet::NAT_DISCONNECT, &[])
 }
 
+/// The text of a NAT_REQUEST command (`Bitstream,4.1`, `TimelinePlay`): the payload up to its
+/// first NUL, invalid UTF-8 replaced.
+pub fn command_text(request: &[u8]) -> String {
+    let payload = request.get(HEADER_LEN..).unwrap_or(&[]);
+    let end = payload
+        .iter()
+        .position(|&b| b == 0)
+        .unwrap_or(payload.len());
+    String::from_utf8_lossy(&payload[..end]).into_owned()
+}
+
+/// NAT_REQUEST with a command, as the SDK sends it (NUL-terminated text).
+pub fn command_request(text: &str) -> Vec<u8> {
+    let mut payload = text.replace('\0', "").into_bytes();
+    payload.push(0);
+    datagram(natnet::NAT_REQUEST, &payload)
+}
+
 /// The bitstream version a NAT_CONNECT asks for, if any (NatNet 3+ clients may ask).
 pub fn requested_version(connect: &[u8]) -> Option<Version> {
     natnet::command::ConnectOptions::parse(connect.get(HEADER_LEN..)?)

@@ -3,12 +3,21 @@
 //! connected (and keep alive), and encodes each motion-capture frame as NAT_FRAMEOFDATA in the
 //! bitstream each client asked for, so the mocap service meets the same bytes as from Motive.
 //!
+//! Versions, per client: a unicast client streams the bitstream its NAT_CONNECT asks for (when
+//! supported; else the server's), and its NAT_SERVERINFO announces exactly that version, since
+//! clients decode by the announcement (OptiTrack's Python sample does). The SDK's
+//! `Bitstream,X.Y` command (NAT_REQUEST) switches one unicast client's stream and is answered
+//! with a 4-byte status, 0 done, 1 refused; `Bitstream` alone answers `Bitstream,X.Y` (the
+//! client's current one). The multicast stream is shared: it has the server's version, which
+//! every client is announced, and a switch to another version is refused.
+//!
 //! The scene, per snake `N` with `n` modules, in Motive's default frame (y up, metres):
 //! - marker set `snakeN`: 2n markers head to tail, module i's head end `mI_head` then its tail
 //!   end `mI_tail` (I = i + 1), a marker height above the floor; and Motive's `all` set;
 //! - rigid body `snakeN_mI` per module (streaming id 16·N + I): pivot at the module's middle,
 //!   yaw about the vertical, two markers `head`, `tail` also streamed as labeled markers
-//!   (id `body << 16 | k`, k = 1 head, 2 tail).
+//!   (id `body << 16 | k`, k = 1 head, 2 tail) with Motive's flags for a seen marker of a model,
+//!   [`LABELED_MARKER_PARAMS`].
 
 use crate::clock::ns_to_ticks;
 use crate::codec::{
@@ -137,6 +146,15 @@ pub struct NatNetServer {
     stats: ServerStats,
 }
 
+/// Labeled-marker params (NatNet SDK `sMarker::params`): bit 0 occluded, bit 1 position from
+/// the point cloud, bit 2 position solved from the model, bit 3 the marker belongs to a model,
+/// bit 4 unlabeled, bit 5 active. Motive streams a seen marker of a rigid body as 0x0A.
+pub const LABELED_MARKER_PARAMS: u16 = 0x02 | 0x08;
+
+/// NAT_RESPONSE status of a command: done, refused.
+const COMMAND_OK: i32 = 0;
+const COMMAND_FAILED: i32 = 1;
+
 /// Motive names labeled marker k of rigid body `body` as `body << 16 | k`.
 fn marker_id(body: i32, k: i32) -> i32 {
     (body << 16) | k
@@ -191,7 +209,8 @@ impl NatNetServer {
         self.peers.len()
     }
 
-    pub fn server_info(&self) -> ServerInfo {
+    /// SERVERINFO for a client that streams bitstream `version`.
+    pub fn server_info(&self, version: Version) -> ServerInfo {
         let (multicast, group) = match self.setup.multicast {
             Some(g) => (true, g.octets()),
             None => (false, [0; 4]),
@@ -199,7 +218,7 @@ impl NatNetServer {
         ServerInfo {
             application_name: self.setup.application.clone(),
             server_version: self.setup.application_version,
-            protocol_version: self.setup.version,
+            protocol_version: version,
             high_res_clock_frequency: self.setup.clock_hz,
             connection: ConnectionInfo {
                 data_port: self.setup.data_port,
@@ -266,63 +285,103 @@ impl NatNetServer {
         if let Some(i) = peer {
             self.peers[i].last_seen_ns = now_ns;
         }
-        let reply = match id {
-            natnet::NAT_CONNECT => {
-                let version = match codec::requested_version(bytes) {
-                    Some(r) if codec::supported(r) && self.setup.multicast.is_none() => r,
-                    _ => self.setup.version,
-                };
-                if self.setup.multicast.is_none() {
-                    let p = Peer {
-                        addr: from,
-                        version,
-                        last_seen_ns: now_ns,
+        let reply =
+            match id {
+                natnet::NAT_CONNECT => {
+                    let version = match codec::requested_version(bytes) {
+                        Some(r) if codec::supported(r) && self.setup.multicast.is_none() => r,
+                        _ => self.setup.version,
                     };
-                    match peer {
-                        Some(i) => self.peers[i] = p,
-                        None => self.peers.push(p),
+                    if self.setup.multicast.is_none() {
+                        let p = Peer {
+                            addr: from,
+                            version,
+                            last_seen_ns: now_ns,
+                        };
+                        match peer {
+                            Some(i) => self.peers[i] = p,
+                            None => self.peers.push(p),
+                        }
                     }
-                }
-                Some(
-                    self.server_info()
-                        .to_datagram()
-                        .map_err(|e| ServerError::Encode {
+                    Some(self.server_info(version).to_datagram().map_err(|e| {
+                        ServerError::Encode {
                             frame: -1,
                             what: "SERVERINFO",
                             reason: e.to_string(),
-                        })?,
-                )
-            }
-            natnet::NAT_REQUEST_MODELDEF => {
-                let v = peer.map_or(self.setup.version, |i| self.peers[i].version);
-                Some(
-                    self.model(v)
-                        .to_datagram(v)
-                        .map_err(|e| ServerError::Encode {
-                            frame: -1,
-                            what: "MODELDEF",
-                            reason: e.to_string(),
-                        })?,
-                )
-            }
-            natnet::NAT_KEEPALIVE => None,
-            natnet::NAT_DISCONNECT => {
-                self.peers.retain(|p| p.addr != from);
-                None
-            }
-            natnet::NAT_REQUEST | natnet::NAT_REQUEST_FRAMEOFDATA => {
-                Some(codec::datagram(natnet::NAT_UNRECOGNIZED_REQUEST, &[]))
-            }
-            id => {
-                self.stats.bad_requests += 1;
-                return Err(ServerError::NotARequest {
-                    from,
-                    name: codec::message_name(id),
-                    id,
-                });
-            }
-        };
+                        }
+                    })?)
+                }
+                natnet::NAT_REQUEST_MODELDEF => {
+                    let v = peer.map_or(self.setup.version, |i| self.peers[i].version);
+                    Some(
+                        self.model(v)
+                            .to_datagram(v)
+                            .map_err(|e| ServerError::Encode {
+                                frame: -1,
+                                what: "MODELDEF",
+                                reason: e.to_string(),
+                            })?,
+                    )
+                }
+                natnet::NAT_KEEPALIVE => None,
+                natnet::NAT_DISCONNECT => {
+                    self.peers.retain(|p| p.addr != from);
+                    None
+                }
+                natnet::NAT_REQUEST => Some(self.on_command(bytes, peer)),
+                natnet::NAT_REQUEST_FRAMEOFDATA => {
+                    Some(codec::datagram(natnet::NAT_UNRECOGNIZED_REQUEST, &[]))
+                }
+                id => {
+                    self.stats.bad_requests += 1;
+                    return Err(ServerError::NotARequest {
+                        from,
+                        name: codec::message_name(id),
+                        id,
+                    });
+                }
+            };
         Ok(reply)
+    }
+
+    /// A NAT_REQUEST command from the client at `peer` (an index into the unicast clients).
+    fn on_command(&mut self, bytes: &[u8], peer: Option<usize>) -> Vec<u8> {
+        let status = |code: i32| codec::datagram(natnet::NAT_RESPONSE, &code.to_le_bytes());
+        let current = match (self.setup.multicast, peer) {
+            (Some(_), _) => Some(self.setup.version),
+            (None, Some(i)) => Some(self.peers[i].version),
+            (None, None) => None,
+        };
+        let text = codec::command_text(bytes);
+        match text.split_once(',') {
+            None if text.trim() == "Bitstream" => match current {
+                Some(v) => {
+                    let text = format!("Bitstream,{}.{}\0", v.major, v.minor);
+                    codec::datagram(natnet::NAT_RESPONSE, text.as_bytes())
+                }
+                None => status(COMMAND_FAILED),
+            },
+            Some((name, arg)) if name.trim() == "Bitstream" => {
+                let Ok(want) = codec::parse_version(arg) else {
+                    return status(COMMAND_FAILED);
+                };
+                match (self.setup.multicast, peer) {
+                    // The shared stream stays as announced to everyone.
+                    (Some(_), _) => status(if want == self.setup.version {
+                        COMMAND_OK
+                    } else {
+                        COMMAND_FAILED
+                    }),
+                    (None, Some(i)) => {
+                        self.peers[i].version = want;
+                        status(COMMAND_OK)
+                    }
+                    // Not connected: there is no stream to switch.
+                    (None, None) => status(COMMAND_FAILED),
+                }
+            }
+            _ => codec::datagram(natnet::NAT_UNRECOGNIZED_REQUEST, &[]),
+        }
     }
 
     /// The frame of data of a shot (encoded per client by [`Self::datagrams`]).
@@ -378,8 +437,7 @@ impl NatNetServer {
                         id: marker_id(id, k as i32 + 1),
                         position: m,
                         size: 0.014,
-                        // Bit 3: the marker belongs to a model.
-                        params: 0x08,
+                        params: LABELED_MARKER_PARAMS,
                         residual: 0.0002,
                     });
                 }
