@@ -3,9 +3,10 @@
 //! protocol side (requests, the scene's model, frame encoding) is `srs_mocap::server`; this is
 //! its socket shell. In this mode the sim publishes no MocapFrame of its own.
 //!
-//! The command socket (IP:command port) answers NAT_CONNECT and NAT_REQUEST_MODELDEF and, in
-//! unicast, streams each frame to every client that connected and keeps alive, in the
-//! bitstream it asked for; with `--natnet-multicast GROUP` frames go to GROUP:data port.
+//! The command socket (IP:command port) answers NAT_CONNECT, NAT_REQUEST_MODELDEF and the
+//! `Bitstream` command and, in unicast, streams each frame to every client that connected and
+//! keeps alive, in the bitstream it asked for and was announced; with `--natnet-multicast
+//! GROUP` frames go to GROUP:data port from IP:data port, as Motive sends them.
 //! Timing as Motive's: `timestamp` is seconds since the sim started, the high-resolution clock
 //! (10 MHz) is the sim's stamp clock (CLOCK_MONOTONIC in real time, the sim clock when faster).
 
@@ -32,7 +33,9 @@ pub struct NatNetArgs {
     /// Stream frames to this multicast group instead of unicast to each client.
     #[arg(long, value_name = "GROUP")]
     pub natnet_multicast: Option<Ipv4Addr>,
-    /// Bitstream version served (NatNet 3+ clients may ask for another): 3.0, 3.1, 4.0, 4.1.
+    /// Bitstream version of the multicast stream, and of a unicast client that asks for none
+    /// (NatNet 3+ clients may ask for another, in NAT_CONNECT or `Bitstream,X.Y`): 3.0, 3.1,
+    /// 4.0, 4.1.
     #[arg(long, default_value = "4.1")]
     pub natnet_version: String,
 }
@@ -86,8 +89,17 @@ impl NatNetLink {
                     .and_then(|()| s.set_multicast_loop_v4(true))
                     .and_then(|()| s.set_multicast_ttl_v4(1))
                     .with_context(|| format!("multicast to {group} from {ip}"))?;
-                s.bind(&SocketAddr::V4(SocketAddrV4::new(ip, 0)).into())
-                    .with_context(|| format!("binding the NatNet multicast socket on {ip}"))?;
+                // From the data port, as Motive: clients on this host bind that port too (with
+                // SO_REUSEADDR, as the NatNet SDK does) to receive.
+                let from = SocketAddrV4::new(ip, args.natnet_data_port);
+                s.set_reuse_address(true)
+                    .and_then(|()| s.bind(&SocketAddr::V4(from).into()))
+                    .with_context(|| {
+                        format!(
+                            "binding the NatNet multicast socket to {from} (choose another \
+                             --natnet-data-port or SRS_NATNET_DATA_PORT)"
+                        )
+                    })?;
                 Some(UdpSocket::from(s))
             }
             None => None,
