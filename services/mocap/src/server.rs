@@ -28,6 +28,10 @@ use crate::config::AxisMap;
 use natnet::{ConnectionInfo, FrameTiming, RawSection};
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
 
+mod commands;
+#[cfg(test)]
+mod tests;
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ServerError {
     #[error("request from {from}: {source}")]
@@ -150,10 +154,6 @@ pub struct NatNetServer {
 /// the point cloud, bit 2 position solved from the model, bit 3 the marker belongs to a model,
 /// bit 4 unlabeled, bit 5 active. Motive streams a seen marker of a rigid body as 0x0A.
 pub const LABELED_MARKER_PARAMS: u16 = 0x02 | 0x08;
-
-/// NAT_RESPONSE status of a command: done, refused.
-const COMMAND_OK: i32 = 0;
-const COMMAND_FAILED: i32 = 1;
 
 /// Motive names labeled marker k of rigid body `body` as `body << 16 | k`.
 fn marker_id(body: i32, k: i32) -> i32 {
@@ -342,46 +342,6 @@ impl NatNetServer {
                 }
             };
         Ok(reply)
-    }
-
-    /// A NAT_REQUEST command from the client at `peer` (an index into the unicast clients).
-    fn on_command(&mut self, bytes: &[u8], peer: Option<usize>) -> Vec<u8> {
-        let status = |code: i32| codec::datagram(natnet::NAT_RESPONSE, &code.to_le_bytes());
-        let current = match (self.setup.multicast, peer) {
-            (Some(_), _) => Some(self.setup.version),
-            (None, Some(i)) => Some(self.peers[i].version),
-            (None, None) => None,
-        };
-        let text = codec::command_text(bytes);
-        match text.split_once(',') {
-            None if text.trim() == "Bitstream" => match current {
-                Some(v) => {
-                    let text = format!("Bitstream,{}.{}\0", v.major, v.minor);
-                    codec::datagram(natnet::NAT_RESPONSE, text.as_bytes())
-                }
-                None => status(COMMAND_FAILED),
-            },
-            Some((name, arg)) if name.trim() == "Bitstream" => {
-                let Ok(want) = codec::parse_version(arg) else {
-                    return status(COMMAND_FAILED);
-                };
-                match (self.setup.multicast, peer) {
-                    // The shared stream stays as announced to everyone.
-                    (Some(_), _) => status(if want == self.setup.version {
-                        COMMAND_OK
-                    } else {
-                        COMMAND_FAILED
-                    }),
-                    (None, Some(i)) => {
-                        self.peers[i].version = want;
-                        status(COMMAND_OK)
-                    }
-                    // Not connected: there is no stream to switch.
-                    (None, None) => status(COMMAND_FAILED),
-                }
-            }
-            _ => codec::datagram(natnet::NAT_UNRECOGNIZED_REQUEST, &[]),
-        }
     }
 
     /// The frame of data of a shot (encoded per client by [`Self::datagrams`]).
