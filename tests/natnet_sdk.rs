@@ -424,7 +424,7 @@ fn natnet_sdk_sample_client_decodes_every_version_unicast_and_multicast() {
     }
     eprintln!(
         "NatNet SDK sample client (natnetsdk 4.1.1) against srs-sim --natnet\n\
-         | version | transport | result | frames before the Bitstream switch (not counted) |\n\
+         | version | transport | result | frames before its version was settled: SERVERINFO, Bitstream reply (not counted) |\n\
          |---|---|---|---|\n{}",
         rows.join("\n")
     );
