@@ -1,0 +1,5 @@
+"""The SRS base station from Python: the message contracts (`msgs`)."""
+
+from . import msgs
+
+__all__ = ["msgs"]
