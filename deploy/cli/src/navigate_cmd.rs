@@ -33,6 +33,10 @@ pub struct NavArgs {
     /// Pipeline file (default deploy/pipelines/navigate.toml of this checkout).
     #[arg(long)]
     pub pipeline: Option<PathBuf>,
+    /// Run the tracker role as this implementation of the pipeline (e.g. `python`, its
+    /// `[role.alternatives.python]`).
+    #[arg(long)]
+    pub tracker: Option<String>,
     /// Give up this many sim seconds after the plan arrived (default: 3 × the planned time + 30 s).
     #[arg(long, value_parser = positive, allow_negative_numbers = true)]
     pub timeout: Option<f64>,
@@ -86,6 +90,10 @@ pub fn pipeline(a: &NavArgs) -> Result<(Pipeline, Producers)> {
     let mut pipeline = Pipeline::load(&path)?;
     if let Some(s) = &a.supervision {
         pipeline.supervision = s.clone();
+    }
+    if let Some(t) = &a.tracker {
+        navigate::choose_implementation(&mut pipeline, "tracker", t)
+            .with_context(|| format!("--tracker {t}"))?;
     }
     let producers = Producers::of_pipeline(&pipeline)
         .with_context(|| format!("pipeline {}", path.display()))?;

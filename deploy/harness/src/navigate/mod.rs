@@ -7,11 +7,13 @@
 //! is an [`Observer`]: the run calls it and knows nothing else about it.
 
 pub mod calibration;
+pub mod choose;
 pub mod files;
 pub mod graph;
 pub mod report;
 pub mod score;
 
+pub use choose::{ChooseError, choose_implementation};
 pub use graph::{Producer, Producers, ProducersError};
 pub use score::{
     Asked, Ending, GoalJudgement, Record, Scored, Summary, TopicStats, body_points, judge_goal,
