@@ -304,3 +304,61 @@ fn a_live_swap_to_the_python_tracker_keeps_steering_published() {
     let status = launcher.interrupt_and_wait(Duration::from_secs(20));
     assert!(status.is_some_and(|s| s.success()), "srs up: {status:?}");
 }
+
+/// The subscriber of clients/python/README.md, as written but for the prefix, against the
+/// simulator pipeline: it prints the state as it comes and ends cleanly on Ctrl-C.
+#[test]
+fn the_readme_subscriber_prints_the_state_and_stops_on_ctrl_c() {
+    let python = venv_python();
+    let guard = PrefixGuard::new("pyreadme");
+    let prefix = guard.prefix.as_str();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(prefix);
+    std::fs::create_dir_all(&dir).unwrap();
+    let readme = std::fs::read_to_string(repo().join("clients/python/README.md")).unwrap();
+    let code = readme
+        .split("```python\n")
+        .nth(1)
+        .and_then(|r| r.split("```").next())
+        .expect("a python block in the README");
+    assert!(code.lines().count() <= 15, "{code}");
+    assert_eq!(code.matches("prefix=\"srs_\"").count(), 1, "{code}");
+    let script = dir.join("example.py");
+    std::fs::write(
+        &script,
+        code.replace("prefix=\"srs_\"", &format!("prefix=\"{prefix}\"")),
+    )
+    .unwrap();
+    let log = dir.join("up.log");
+    let _launcher = launch_logged(&repo().join("deploy/pipelines/sim.toml"), prefix, &[], &log);
+    wait_for(Duration::from_secs(60), || ready_pids(prefix)).unwrap_or_else(|| {
+        panic!(
+            "the sim pipeline never became ready; its log: {}",
+            log.display()
+        )
+    });
+    last(prefix, "state");
+    let out = dir.join("example.out");
+    let mut example = Proc::spawn(
+        "README example",
+        Command::new(python)
+            .arg(&script)
+            .stdout(std::fs::File::create(&out).unwrap())
+            .stderr(std::process::Stdio::inherit()),
+    );
+    let lines = wait_for(Duration::from_secs(20), || {
+        let text = std::fs::read_to_string(&out).ok()?;
+        (text.lines().count() >= 5).then_some(text)
+    })
+    .expect("the example printed no state");
+    let status = example.interrupt_and_wait(Duration::from_secs(10));
+    assert!(status.is_some_and(|s| s.success()), "{status:?}");
+    for l in lines.lines().take(5) {
+        assert!(
+            l.starts_with('#')
+                && l.contains(" x=")
+                && l.contains(" speed=")
+                && l.ends_with("ms before)"),
+            "{l}"
+        );
+    }
+}
