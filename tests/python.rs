@@ -40,8 +40,14 @@ fn the_package_unit_tests_pass_and_leave_nothing() {
         stderr(&out)
     );
     assert!(stderr(&out).contains("OK"), "{}", stderr(&out));
-    // The binding cannot remove a prefix's management segment; the station's tools do, once no
-    // node is left (what `srs up` does when it stops).
+    // Every port and node was released: only the prefix's management segment is left, which
+    // the binding cannot remove; the station's tools do once no node is left (as `srs up` does
+    // when it stops).
+    let left: Vec<PathBuf> = leftover_files(&guard.prefix)
+        .into_iter()
+        .filter(|p| !p.to_string_lossy().ends_with(".global_mgmt"))
+        .collect();
+    assert!(left.is_empty(), "the Python tests left {left:?}");
     srs_runtime::cleanup_prefix(&guard.prefix);
 }
 
