@@ -417,8 +417,11 @@ class Station:
                 sleep = min(sleep, self._heartbeat.due_in())
             if self.notify and self._waitset is not None:
                 fired = self._wait_events(sleep)
+            elif self.notify:
+                # Nothing to be woken by (a publisher-only process): sleep until due.
+                self._sleep(sleep)
             else:
-                self._sleep(min(sleep, self.poll_interval_s) if self.poll_interval_s else 0.0)
+                self._sleep(min(sleep, self.poll_interval_s))
                 fired = [s for s in self._subscribers if s.has_samples()]
             if fired:
                 return fired

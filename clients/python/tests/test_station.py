@@ -76,6 +76,28 @@ class Ports(unittest.TestCase):
         self.assertEqual(self.station.wait(0.05), [])
         self.assertGreaterEqual(time.monotonic() - t0, 0.05)
 
+    def test_a_publisher_only_station_sleeps_and_keeps_its_heartbeat(self):
+        pub = self.station.publisher("plan_request", snake=6)
+        hb = self.station.heartbeat("tool", "python", snake=6)
+        t0 = time.monotonic()
+        self.assertEqual(self.station.wait(0.25), [])
+        self.assertGreaterEqual(time.monotonic() - t0, 0.25)
+        # Two periods passed: the heartbeat went out again (seq 1 at the start).
+        self.assertGreaterEqual(hb._publisher.seq, 3)
+        self.assertEqual(pub.seq, 0)
+
+    def test_poll_mode_sees_samples_without_notifications(self):
+        poll = Station(PREFIX, "test.poll", wait="poll", poll_interval_us=1000)
+        try:
+            sub = poll.subscriber("steering", snake=7)
+            pub = poll.publisher("steering", snake=7)
+            self.assertIsNone(sub.listener)
+            pub.send(msgs.Steering())
+            self.assertEqual(poll.wait(5.0), [sub])
+            self.assertEqual(sub.latest().header.seq, 1)
+        finally:
+            poll.close()
+
     def test_refusals_name_what_was_wrong(self):
         with self.assertRaisesRegex(ValueError, "unknown topic 'stat'; known topics: telemetry"):
             self.station.subscriber("stat")
