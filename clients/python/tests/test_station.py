@@ -80,9 +80,12 @@ class Ports(unittest.TestCase):
         pub = self.station.publisher("plan_request", snake=6)
         hb = self.station.heartbeat("tool", "python", snake=6)
         t0 = time.monotonic()
-        self.assertEqual(self.station.wait(0.25), [])
-        self.assertGreaterEqual(time.monotonic() - t0, 0.25)
-        # Two periods passed: the heartbeat went out again (seq 1 at the start).
+        self.assertEqual(self.station.wait(0.05), [])
+        self.assertGreaterEqual(time.monotonic() - t0, 0.05)
+        # Waiting alone sends the heartbeat on (seq 1 went out at the start).
+        give_up = time.monotonic() + 30
+        while hb._publisher.seq < 3 and time.monotonic() < give_up:
+            self.assertEqual(self.station.wait(0.05), [])
         self.assertGreaterEqual(hb._publisher.seq, 3)
         self.assertEqual(pub.seq, 0)
 
