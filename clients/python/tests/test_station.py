@@ -60,9 +60,12 @@ class Ports(unittest.TestCase):
         hb.report_error("path 3: 1 nodes; a path needs at least 2")
         hb.ready()
         beats = []
-        while len(beats) < 2:
+        for _ in range(100):
+            if len(beats) >= 2:
+                break
             self.station.wait(5.0)
             beats += [b for b in hbs.receive() if b.pid == os.getpid()]
+        self.assertGreaterEqual(len(beats), 2, "no heartbeats of this process")
         first, second = beats[:2]
         self.assertEqual((first.role.get(), first.implementation.get()), ("tracker", "python"))
         self.assertEqual(first.state, msgs.RoleState.STARTING)
