@@ -1,36 +1,35 @@
-"""The ctypes layouts against the Rust ones pinned in shared/msgs/src/tests.rs."""
+"""The ctypes layouts against the schema `srs schema --json` prints (clients/schema/srs-schema.json,
+checked against a fresh generation from the Rust types by shared/schema/tests/generated.rs)."""
 
 import ctypes
+import json
 import pathlib
-import re
 import unittest
 
 from srs_station import msgs
 
-PINNED = pathlib.Path(__file__).resolve().parents[3] / "shared/msgs/src/tests.rs"
-
-
-def pinned() -> dict:
-    """`("Name", size, align, "type name")` rows of `layouts_are_pinned`."""
-    text = PINNED.read_text()
-    table = text.split("let pinned", 1)[1].split("];", 1)[0]
-    rows = re.findall(r'\("(\w+)",\s*(\d+),\s*(\d+),\s*"([^"]+)"\)', table)
-    return {name: (int(size), int(align), tn) for name, size, align, tn in rows}
+SCHEMA = pathlib.Path(__file__).resolve().parents[2] / "schema/srs-schema.json"
 
 
 class Layouts(unittest.TestCase):
-    def test_every_payload_has_the_rust_size_alignment_and_type_name(self):
-        rust = pinned()
+    def test_every_payload_has_the_rust_layout_and_type_name(self):
+        schema = json.loads(SCHEMA.read_text())
+        types = {t["name"]: t for t in schema["types"]}
         payloads = {t.payload.__name__ for t in msgs.TOPICS.values()} | {"Header"}
         self.assertEqual(len(payloads), 10)
         for name in sorted(payloads):
             with self.subTest(name):
-                self.assertIn(name, rust, f"{name} is not pinned in {PINNED}")
-                cls = getattr(msgs, name)
-                size, align, type_name = rust[name]
-                self.assertEqual(ctypes.sizeof(cls), size)
-                self.assertEqual(ctypes.alignment(cls), align)
-                self.assertEqual(cls.type_name(), type_name)
+                self.assertIn(name, types, f"{name} is not in {SCHEMA}")
+                cls, rust = getattr(msgs, name), types[name]
+                self.assertEqual(ctypes.sizeof(cls), rust["size"])
+                self.assertEqual(ctypes.alignment(cls), rust["align"])
+                self.assertEqual(cls.type_name(), rust["type_name"])
+                offsets = [(n, getattr(cls, n).offset) for n, _ in cls._fields_]
+                self.assertEqual(offsets, [(f["name"], f["offset"]) for f in rust["fields"]])
+        for topic in schema["topics"]:
+            info = msgs.TOPICS[topic["topic"]]
+            self.assertEqual(info.qos._asdict(), topic["qos"])
+            self.assertEqual(info.payload.type_name(), topic["type_name"])
 
     def test_topics_and_names(self):
         self.assertEqual(msgs.service_name("state", 0), "srs/0/state")
