@@ -101,6 +101,21 @@ pub enum OpenError {
         action: String,
         cause: IoxOpenError,
     },
+    /// The service exists with settings other than the station's (another program created it
+    /// first, or a build with other payloads): what falls short and who holds it, then
+    /// iceoryx2's error.
+    #[error("{action}: {found}: {cause}")]
+    Incompatible {
+        action: String,
+        found: Box<crate::services::Incompatible>,
+        cause: IoxOpenError,
+    },
+    /// The details of an existing service could not be read.
+    #[error("reading the details of service {service}: {cause}")]
+    Details {
+        service: String,
+        cause: iceoryx2::service::ServiceDetailsError,
+    },
     /// The same, while this process is at (or next to) its limit of open files, the likely
     /// reason when iceoryx2 says only `InternalFailure`: every service and port holds
     /// descriptors (a relay for a thousand snakes holds about twenty thousand).
@@ -127,10 +142,29 @@ impl OpenError {
         }
     }
 
+    /// iceoryx2 refused to open an existing service: [`OpenError::Incompatible`] when its
+    /// settings explain why (`found`), else as [`OpenError::iceoryx`].
+    pub(crate) fn refused(
+        action: String,
+        found: Option<crate::services::Incompatible>,
+        cause: impl Into<IoxOpenError>,
+    ) -> Self {
+        match found {
+            Some(found) => OpenError::Incompatible {
+                action,
+                found: Box::new(found),
+                cause: cause.into(),
+            },
+            None => OpenError::iceoryx(action, cause),
+        }
+    }
+
     /// iceoryx2's error, if iceoryx2 refused.
     pub fn iceoryx_error(&self) -> Option<&IoxOpenError> {
         match self {
-            OpenError::Iceoryx { cause, .. } | OpenError::FileLimit { cause, .. } => Some(cause),
+            OpenError::Iceoryx { cause, .. }
+            | OpenError::FileLimit { cause, .. }
+            | OpenError::Incompatible { cause, .. } => Some(cause),
             _ => None,
         }
     }

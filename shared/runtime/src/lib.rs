@@ -25,6 +25,7 @@ mod ports;
 mod prefix;
 mod raw_pub;
 mod rundir;
+mod services;
 mod shell;
 mod tap;
 mod waitset;
@@ -40,6 +41,12 @@ pub use raw_pub::{RawPub, RawSendError, live_publishers, open_raw_pub};
 pub use rundir::{
     LOCK_FILE, MAX_FILE_SIZE, PrefixLock, RunDir, RunDirError, run_base, run_dir_path,
     this_command, utc,
+};
+pub use services::{
+    CheckError, HeldService, Incompatible, Mismatch, NodeRef, SUPERVISOR_NODE, Settings,
+    StationEvent, StationPubSub, Value, attached_nodes, check_services, create_service,
+    diagnose_event, diagnose_pubsub, existing_event, existing_pubsub, mismatches, required_event,
+    required_pubsub, station_event, station_pubsub,
 };
 pub use shell::{Ctx, Flow, Shell, init_tracing};
 pub use tap::{ListError, Listing, Tap, discover, open_tap, payload_bytes, spawn_discovery};

@@ -2,6 +2,7 @@
 
 use crate::clock::now_ns;
 use crate::error::{OpenError, ReceiveError, SendError};
+use crate::services::{diagnose_event, diagnose_pubsub, station_event, station_pubsub};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -10,6 +11,8 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut::SampleMut;
+use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use srs_msgs::{Header, Message, Plain, Topic};
 use std::cell::Cell;
@@ -48,35 +51,41 @@ pub fn open_node(prefix: &str, name: &str) -> Result<Node<ipc::Service>, OpenErr
         })
 }
 
-/// Opens (or creates) the pub/sub service of a topic with the QoS every port must share.
+/// Opens (or creates) the pub/sub service of a topic with the settings every port must share
+/// ([`crate::station_pubsub`]). A service that exists with other settings is refused with
+/// [`OpenError::Incompatible`], which names what falls short and the nodes that hold it.
 pub fn open_pubsub<M: Message>(
     node: &Node<ipc::Service>,
     snake: u16,
 ) -> Result<PubSubFactory<ipc::Service, M, ()>, OpenError> {
     let name = M::TOPIC.service_name(snake);
-    let q = M::TOPIC.qos();
+    let s = station_pubsub(M::TOPIC);
     node.service_builder(&service_name(&name)?)
         .publish_subscribe::<M>()
-        .max_publishers(q.max_publishers)
-        .max_subscribers(q.max_subscribers)
-        .max_nodes(q.max_nodes)
-        .subscriber_max_buffer_size(q.subscriber_buffer.max(q.tap_buffer))
-        .history_size(q.history)
-        .enable_safe_overflow(true)
+        .max_publishers(s.max_publishers)
+        .max_subscribers(s.max_subscribers)
+        .max_nodes(s.max_nodes)
+        .subscriber_max_buffer_size(s.subscriber_buffer)
+        .history_size(s.history)
+        .enable_safe_overflow(s.safe_overflow)
         .open_or_create()
         .map_err(|e| {
-            OpenError::iceoryx(
-                format!(
-                    "opening service {name} as {} ({} bytes)",
-                    srs_msgs::type_name_of::<M>(),
-                    core::mem::size_of::<M>(),
-                ),
-                e,
-            )
+            let action = format!(
+                "opening service {name} as {} ({} bytes)",
+                srs_msgs::type_name_of::<M>(),
+                core::mem::size_of::<M>(),
+            );
+            match e {
+                PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(_) => {
+                    let found = diagnose_pubsub::<M>(node.config(), snake).ok().flatten();
+                    OpenError::refused(action, found, e)
+                }
+                _ => OpenError::iceoryx(action, e),
+            }
         })
 }
 
-fn service_name(name: &str) -> Result<ServiceName, OpenError> {
+pub(crate) fn service_name(name: &str) -> Result<ServiceName, OpenError> {
     ServiceName::new(name).map_err(|cause| OpenError::ServiceName {
         name: name.to_owned(),
         cause,
@@ -84,21 +93,31 @@ fn service_name(name: &str) -> Result<ServiceName, OpenError> {
 }
 
 /// Opens (or creates) the event service that wakes the subscribers of a topic in event mode
-/// (`srs/<snake>/<topic>/event`), with the port limits of the topic's QoS.
+/// (`srs/<snake>/<topic>/event`), with the port limits of the topic's QoS
+/// ([`crate::station_event`]); refused as [`open_pubsub`] is.
 pub fn open_event(
     node: &Node<ipc::Service>,
     topic: Topic,
     snake: u16,
 ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, OpenError> {
     let name = topic.event_name(snake);
-    let q = topic.qos();
+    let s = station_event(topic);
     node.service_builder(&service_name(&name)?)
         .event()
-        .max_notifiers(q.max_publishers)
-        .max_listeners(q.max_subscribers)
-        .max_nodes(q.max_nodes)
+        .max_notifiers(s.max_notifiers)
+        .max_listeners(s.max_listeners)
+        .max_nodes(s.max_nodes)
         .open_or_create()
-        .map_err(|e| OpenError::iceoryx(format!("opening event service {name}"), e))
+        .map_err(|e| {
+            let action = format!("opening event service {name}");
+            match e {
+                EventOpenOrCreateError::EventOpenError(_) => {
+                    let found = diagnose_event(node.config(), topic, snake).ok().flatten();
+                    OpenError::refused(action, found, e)
+                }
+                _ => OpenError::iceoryx(action, e),
+            }
+        })
 }
 
 /// Message counters shared by a shell and the ports it made (reported in the heartbeat).
