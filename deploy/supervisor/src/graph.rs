@@ -35,7 +35,7 @@ mod render;
 pub use render::{EXTERNAL, Layout, Placed};
 
 use crate::pipeline::{Pipeline, PipelineError, RoleSpec};
-use srs_runtime::msgs::Topic;
+use srs_runtime::msgs::{Topic, TopicName};
 use std::collections::BTreeSet;
 use std::fmt;
 
@@ -254,6 +254,42 @@ impl Pipeline {
             .flat_map(|r| r.publishes().into_iter().chain(r.subscribes()))
             .chain(self.externals())
             .collect();
+        set.into_iter().collect()
+    }
+
+    /// The snakes the pipeline serves when run for `snake`: that one and each role's own.
+    pub fn snakes(&self, snake: u16) -> BTreeSet<u16> {
+        std::iter::once(snake)
+            .chain(self.roles.iter().filter_map(|r| r.snake))
+            .collect()
+    }
+
+    /// The services of the pipeline run for `snake`, each once: the heartbeat and every topic
+    /// of the graph (published, subscribed, tapped, external), `srs/*/…` for each snake of
+    /// [`Pipeline::snakes`] (a role's `--snakes N` beyond those is in its arguments, which the
+    /// supervisor does not read: the role creates those services itself). Alternatives
+    /// declare the same topics as their role, so they add none.
+    pub fn services(&self, snake: u16) -> Vec<TopicName> {
+        let snakes = self.snakes(snake);
+        let mut set = BTreeSet::from([TopicName {
+            topic: Topic::Heartbeat,
+            snake,
+        }]);
+        for t in self.topics() {
+            let of = |k: u16| TopicName {
+                topic: t.topic,
+                snake: k,
+            };
+            match t.snake {
+                Snake::Pipeline => {
+                    set.insert(of(snake));
+                }
+                Snake::Id(k) => {
+                    set.insert(of(k));
+                }
+                Snake::Every => set.extend(snakes.iter().map(|&k| of(k))),
+            }
+        }
         set.into_iter().collect()
     }
 

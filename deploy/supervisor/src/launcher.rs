@@ -17,8 +17,8 @@ use srs_runtime::msgs::{
     CONTROL_SERVICE, ControlOp, ControlRequest, ControlResponse, Heartbeat, RoleState,
 };
 use srs_runtime::{
-    CommonArgs, Ctx, Flow, PrefixLock, Shell, WaitMode, cleanup_dead_nodes, cleanup_prefix,
-    validate_prefix,
+    CommonArgs, Ctx, Flow, PrefixLock, Shell, WaitMode, check_services, cleanup_dead_nodes,
+    cleanup_prefix, create_service, iox_config, validate_prefix,
 };
 use std::io::{BufRead, BufReader, Read};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
@@ -242,7 +242,26 @@ impl Launcher {
             tracing::info!(dir = %lock.dir().path().display(), files = ?stale,
                 "removed what an earlier run of this prefix left");
         }
+        // Every service of the pipeline, with the station's settings, before any role starts
+        // (docs/architecture.md#service-ownership): one that exists with other settings (a
+        // foreign program created it first) is reported now, not as a role's failure later.
+        let services = self.pipeline.services(own.snake);
+        check_services(&iox_config(&own.prefix)?, &services).with_context(|| {
+            format!(
+                "pipeline {:?} not started in prefix {:?}",
+                self.pipeline.name, own.prefix
+            )
+        })?;
         let mut shell = Shell::new("supervisor", "launcher", &own)?;
+        // Held for the pipeline's life: a process that comes later can only open them.
+        let held = services
+            .iter()
+            .map(|n| create_service(shell.node(), n.topic, n.snake))
+            .collect::<Result<Vec<_>, _>>()
+            .with_context(|| {
+                format!("creating the services of pipeline {:?}", self.pipeline.name)
+            })?;
+        tracing::info!(services = held.len(), "created the pipeline's services");
         shell.set_tick(TICK);
         let mut heartbeats = shell.subscriber::<Heartbeat>()?;
         let control = control_server(&shell)?;
@@ -310,6 +329,7 @@ impl Launcher {
         drop(control);
         let restarts = self.roles.iter().map(|r| r.restarts).sum();
         self.stop_all();
+        drop(held);
         cleanup_prefix(&self.options.common.prefix);
         lock.release();
         result.map(|()| RunOutcome {

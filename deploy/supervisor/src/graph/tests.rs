@@ -259,3 +259,64 @@ fn a_chain_repeated_per_snake_keeps_a_valid_graph() {
     assert_eq!(subs, ["link", "controller-1"]);
     assert!(p.roles[0].graph_toml().contains("taps = [\"srs/*/state\"]"));
 }
+
+fn names(v: &[TopicName]) -> Vec<String> {
+    v.iter().map(TopicName::service_name).collect()
+}
+
+#[test]
+fn the_services_of_a_pipeline_are_its_topics_for_its_snakes_and_the_heartbeat() {
+    let p = Pipeline::parse(LOOP).unwrap();
+    assert_eq!(
+        names(&p.services(2)),
+        [
+            "srs/2/telemetry",
+            "srs/2/mocap",
+            "srs/2/state",
+            "srs/2/steering",
+            "srs/2/command",
+            "srs/heartbeat"
+        ]
+    );
+    // `srs/*/…` means each snake a role serves; a fixed snake is that one alone.
+    let many = r#"
+name = "m"
+external = ["srs/*/steering"]
+[[role]]
+name = "link"
+binary = "srs-loadgen"
+publishes = ["srs/*/telemetry"]
+subscribes = ["srs/7/command"]
+[[role]]
+name = "sensing-3"
+binary = "srs-sensing"
+snake = 3
+publishes = ["state"]
+subscribes = ["telemetry"]
+[[role]]
+name = "controller"
+binary = "srs-pid"
+publishes = ["srs/7/command"]
+subscribes = ["srs/3/state", "srs/*/steering"]
+"#;
+    let p = Pipeline::parse(many).unwrap();
+    assert_eq!(p.snakes(0).into_iter().collect::<Vec<_>>(), [0, 3]);
+    assert_eq!(
+        names(&p.services(0)),
+        [
+            "srs/0/telemetry",
+            "srs/3/telemetry",
+            "srs/3/state",
+            "srs/0/steering",
+            "srs/3/steering",
+            "srs/7/command",
+            "srs/heartbeat"
+        ]
+    );
+    // A file without a graph has the heartbeat alone.
+    let bare = "name = \"b\"\n[[role]]\nname = \"link\"\nbinary = \"srs-sim\"\n";
+    assert_eq!(
+        names(&Pipeline::parse(bare).unwrap().services(0)),
+        ["srs/heartbeat"]
+    );
+}
