@@ -27,8 +27,8 @@ pub struct PrefixArgs {
 pub fn topics(live: &PrefixArgs) -> Result<()> {
     let rows = live::topics(&live.prefix)?;
     println!(
-        "{:<28} {:<17} {:<22} {:>6} {:>5} {:>5} {:>5}  BRIDGED",
-        "SERVICE", "PATTERN", "TYPE", "BYTES", "PUBS", "SUBS", "NODES"
+        "{:<28} {:<17} {:<22} {:>6} {:>5} {:>5} {:>5}  {:<24} BRIDGED",
+        "SERVICE", "PATTERN", "TYPE", "BYTES", "PUBS", "SUBS", "NODES", "OWNER"
     );
     for r in rows {
         let (pubs, subs, bridged) = r
@@ -40,9 +40,10 @@ pub fn topics(live: &PrefixArgs) -> Result<()> {
                     p.bridged,
                 )
             });
-        let (name, pattern, ty, size, nodes) = (r.name, r.pattern, r.ty, r.size, r.nodes);
+        let (name, pattern, ty, size, nodes, owner) =
+            (r.name, r.pattern, r.ty, r.size, r.nodes, r.owner);
         println!(
-            "{name:<28} {pattern:<17} {ty:<22} {size:>6} {pubs:>5} {subs:>5} {nodes:>5}  {bridged}"
+            "{name:<28} {pattern:<17} {ty:<22} {size:>6} {pubs:>5} {subs:>5} {nodes:>5}  {owner:<24} {bridged}"
         );
     }
     Ok(())

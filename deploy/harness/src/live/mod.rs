@@ -8,7 +8,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as StaticPattern;
 use iceoryx2_bb_container::string::String as _;
 use srs_runtime::msgs::*;
-use srs_runtime::{iox_config, open_pubsub};
+use srs_runtime::{NodeRef, attached_nodes, iox_config, open_pubsub};
 
 mod echo;
 pub use echo::{Rate, Seen, echo, hz, to_text};
@@ -61,6 +61,24 @@ pub struct TopicRow {
     /// Of an SRS topic: its publishers, subscribers and bridge ports.
     pub ports: Option<Ports>,
     pub nodes: usize,
+    /// Who holds the service: `supervisor (pid N)` when a supervisor's node does (it created
+    /// the pipeline's services before the roles), else every node attached, `name (pid N)`.
+    pub owner: String,
+}
+
+/// The owner column of `srs topics` for the nodes attached to a service.
+pub fn owner(nodes: &[NodeRef]) -> String {
+    if let Some(s) = nodes.iter().find(|n| n.is_supervisor()) {
+        return match s.pid {
+            Some(p) => format!("supervisor (pid {p})"),
+            None => "supervisor".to_owned(),
+        };
+    }
+    if nodes.is_empty() {
+        return "-".to_owned();
+    }
+    let v: Vec<String> = nodes.iter().map(ToString::to_string).collect();
+    v.join(", ")
 }
 
 /// The ports of a topic; the bridge's among them, said (`in from ...`, `out as ...`).
@@ -78,7 +96,8 @@ pub fn topics(prefix: &str) -> Result<Vec<TopicRow>> {
     ipc::Service::list(&cfg, |d| {
         let name = d.static_details.name().as_str().to_owned();
         let pattern = format!("{:?}", d.static_details.messaging_pattern());
-        let nodes = d.dynamic_details.as_ref().map_or(0, |x| x.nodes.len());
+        let attached = attached_nodes(d.dynamic_details.as_ref());
+        let (nodes, owner) = (attached.len(), owner(&attached));
         let (ty, size) = match d.static_details.messaging_pattern() {
             StaticPattern::PublishSubscribe(ps) => {
                 let p = &ps.message_type_details().payload;
@@ -89,14 +108,14 @@ pub fn topics(prefix: &str) -> Result<Vec<TopicRow>> {
             }
             _ => ("-".to_owned(), "-".to_owned()),
         };
-        rows.push((name, pattern, ty, size, nodes));
+        rows.push((name, pattern, ty, size, nodes, owner));
         CallbackProgression::Continue
     })
     .map_err(|e| anyhow!("listing services: {e:?}"))?;
     rows.sort();
     Ok(rows
         .into_iter()
-        .map(|(name, pattern, ty, size, nodes)| {
+        .map(|(name, pattern, ty, size, nodes, owner)| {
             let ports = TopicName::parse(&name, 0).ok().and_then(|t| {
                 if !pattern.starts_with("PublishSubscribe") {
                     return None;
@@ -111,6 +130,7 @@ pub fn topics(prefix: &str) -> Result<Vec<TopicRow>> {
                 size,
                 ports,
                 nodes,
+                owner,
             }
         })
         .collect())
