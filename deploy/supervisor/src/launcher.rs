@@ -246,6 +246,14 @@ impl Launcher {
         // (docs/architecture.md#service-ownership): one that exists with other settings (a
         // foreign program created it first) is reported now, not as a role's failure later.
         let services = self.pipeline.services(own.snake);
+        // A service that only dead nodes hold (its creator crashed) goes with them first.
+        let dead = cleanup_dead_nodes(&own.prefix);
+        if dead > 0 {
+            tracing::info!(
+                nodes = dead,
+                "removed the resources of dead nodes of the prefix"
+            );
+        }
         check_services(&iox_config(&own.prefix)?, &services).with_context(|| {
             format!(
                 "pipeline {:?} not started in prefix {:?}",
