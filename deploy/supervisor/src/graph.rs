@@ -293,6 +293,15 @@ impl Pipeline {
         set.into_iter().collect()
     }
 
+    /// The services the supervisor creates and holds: [`Pipeline::services`], or the
+    /// heartbeat's alone when the file says `create_services = false`.
+    pub fn owned_services(&self, snake: u16) -> Vec<TopicName> {
+        let all = self.supervision.create_services;
+        let mut v = self.services(snake);
+        v.retain(|n| all || n.topic == Topic::Heartbeat);
+        v
+    }
+
     /// Every producer → subscriber edge, by role index, in file order of the subscribers.
     pub fn edges(&self) -> Vec<Edge> {
         let mut edges = Vec::new();

@@ -245,7 +245,7 @@ impl Launcher {
         // Every service of the pipeline, with the station's settings, before any role starts
         // (docs/architecture.md#service-ownership): one that exists with other settings (a
         // foreign program created it first) is reported now, not as a role's failure later.
-        let services = self.pipeline.services(own.snake);
+        let services = self.pipeline.owned_services(own.snake);
         // A service that only dead nodes hold (its creator crashed) goes with them first.
         let dead = cleanup_dead_nodes(&own.prefix);
         if dead > 0 {

@@ -20,6 +20,7 @@
 //! heartbeat_timeout_s = 2  # a ready role silent this long (hung, SIGSTOPped) is killed
 //! healthy_after_s = 1      # a role ready this long before it exits restarts at once
 //! safe_stop = ["controller"] # roles stopped in the safe state: no commands, the link vents
+//! create_services = true   # false: the roles create their topics' services (other payloads)
 //! ```
 //!
 //! Each role also declares the topics it opens (`publishes`, `subscribes`; the pipeline's
@@ -128,6 +129,11 @@ pub struct Supervision {
     pub healthy_after_s: f64,
     /// `None`: the `controller` role if there is one.
     pub safe_stop: Option<Vec<String>>,
+    /// The supervisor creates and holds the services of the graph's topics before any role
+    /// starts (docs/architecture.md#service-ownership). `false`: the heartbeat's alone, for a
+    /// pipeline whose roles publish other payloads under the topics' names (`srs-loadgen
+    /// --payload 4K` on `srs/<snake>/telemetry`).
+    pub create_services: bool,
 }
 
 impl Default for Supervision {
@@ -141,6 +147,7 @@ impl Default for Supervision {
             // held back; a binary that dies on start never gets there.
             healthy_after_s: 1.0,
             safe_stop: None,
+            create_services: true,
         }
     }
 }

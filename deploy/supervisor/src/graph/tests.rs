@@ -313,6 +313,13 @@ subscribes = ["srs/3/state", "srs/*/steering"]
             "srs/heartbeat"
         ]
     );
+    assert_eq!(p.owned_services(0), p.services(0));
+    // Roles that publish other payloads under the topics' names create their own services.
+    let theirs = format!("{many}[supervision]\ncreate_services = false\n");
+    assert_eq!(
+        names(&Pipeline::parse(&theirs).unwrap().owned_services(0)),
+        ["srs/heartbeat"]
+    );
     // A file without a graph has the heartbeat alone.
     let bare = "name = \"b\"\n[[role]]\nname = \"link\"\nbinary = \"srs-sim\"\n";
     assert_eq!(
