@@ -241,3 +241,31 @@ pub fn signal_fil_robot(prefix: &str, snake: u16, signal: libc::c_int) -> Result
     }
     Ok(pid)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn node(name: &str, pid: u32) -> NodeRef {
+        NodeRef {
+            name: name.into(),
+            pid: Some(pid),
+            state: "alive",
+        }
+    }
+
+    #[test]
+    fn the_owner_is_the_supervisor_when_it_holds_the_service() {
+        let nodes = [
+            node("sensing.sensing.0", 7),
+            node("supervisor.launcher.0", 3),
+        ];
+        assert_eq!(owner(&nodes), "supervisor (pid 3)");
+        let foreign = [node("foreign-creator", 9), node("planner.astar.0", 8)];
+        assert_eq!(
+            owner(&foreign),
+            "foreign-creator (pid 9), planner.astar.0 (pid 8)"
+        );
+        assert_eq!(owner(&[]), "-");
+    }
+}
