@@ -1,8 +1,10 @@
 //! Service ownership under `srs up` (docs/architecture.md#service-ownership): a service of the
 //! pipeline that a foreign process created first with smaller settings stops the start, named
-//! with the setting and that process's node, before any role starts; a compatible one is
-//! simply used; and once the supervisor holds the services, a foreign process can only open
-//! them with what they support, even while no role has them open, and the roles keep working.
+//! with the setting and that process's node (a Rust node of the test, or a Python creator with
+//! the official binding), before any role starts, and once that process is dead its service goes;
+//! a compatible one is simply used; and once the supervisor holds the services, a foreign process
+//! can only open them with what they support, even while no role has them open, and the roles
+//! keep working.
 
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::event::EventCreateError;
@@ -22,6 +24,19 @@ fn srs_up(pipeline: &Path, prefix: &str) -> Command {
         .args(["--prefix", prefix])
         .env("RUST_LOG", "info");
     c
+}
+
+/// `srs up` that must fail before any role starts; its stderr.
+fn refused_up(pipeline: &Path, prefix: &str) -> String {
+    let out = run(
+        srs_up(pipeline, prefix).env("RUST_BACKTRACE", "0"),
+        Duration::from_secs(60),
+    );
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    eprintln!("srs up:\n{err}");
+    assert!(!out.status.success(), "srs up started: {err}");
+    assert!(!err.contains("role started"), "a role was started: {err}");
+    err
 }
 
 fn service(topic: Topic) -> ServiceName {
@@ -60,15 +75,89 @@ fn pipeline_dir(prefix: &str) -> PathBuf {
     dir
 }
 
+/// The planner alone, its plan requests from outside.
+fn planner_pipeline(dir: &Path) -> PathBuf {
+    PipelineBuilder::new("own")
+        .external(&["plan_request"])
+        .role(planner_role())
+        .write(dir)
+}
+
+/// A foreign creator with the official Python binding: `srs/0/plan_request` with another
+/// payload and one publisher, in the prefix of argv[1], held until killed.
+const PYTHON_CREATOR: &str = r#"
+import ctypes, sys, time
+import iceoryx2 as iox2
+
+class Foreign(ctypes.Structure):
+    _fields_ = [("v", ctypes.c_uint64)]
+    @staticmethod
+    def type_name() -> str:
+        return "foreign::U64"
+
+cfg = iox2.config.default()
+cfg.global_cfg.prefix = iox2.FileName.new(sys.argv[1])
+node = (iox2.NodeBuilder.new().name(iox2.NodeName.new("python-creator"))
+        .config(cfg).create(iox2.ServiceType.Ipc))
+service = (node.service_builder(iox2.ServiceName.new("srs/0/plan_request"))
+           .publish_subscribe(Foreign).max_publishers(1).create())
+time.sleep(600)
+"#;
+
+#[test]
+fn srs_up_names_a_python_creator_and_starts_once_it_is_dead() {
+    let guard = PrefixGuard::new("own_python");
+    let prefix = guard.prefix.clone();
+    let dir = pipeline_dir(&prefix);
+    let pipeline = planner_pipeline(&dir);
+    let mut py = Proc::spawn(
+        "python creator",
+        Command::new(venv_python())
+            .args(["-c", PYTHON_CREATOR])
+            .arg(&prefix),
+    );
+    let cfg = srs_runtime::iox_config(&prefix).unwrap();
+    let name = service(Topic::PlanRequest);
+    wait_for(Duration::from_secs(30), || {
+        ipc::Service::does_exist(&name, &cfg, MessagingPattern::PublishSubscribe)
+            .unwrap()
+            .then_some(())
+    })
+    .expect("the Python creator never created srs/0/plan_request");
+
+    let err = refused_up(&pipeline, &prefix);
+    for want in [
+        "srs/0/plan_request".to_owned(),
+        format!(
+            "payload type \"foreign::U64\", {:?} needed",
+            srs_msgs::type_name_of::<PlanRequest>()
+        ),
+        "max_publishers 1 < 2 needed".to_owned(),
+        format!("python-creator (pid {})", py.pid()),
+    ] {
+        assert!(err.contains(&want), "{want:?} not in: {err}");
+    }
+
+    // Killed, its node is dead: the next `srs up` removes what it left and starts.
+    py.child.kill().unwrap();
+    py.child.wait().unwrap();
+    let mut up = launch(&pipeline, &prefix, &[]);
+    wait_for(Duration::from_secs(30), || {
+        (role_state(&prefix, "planner")? == "ready").then_some(())
+    })
+    .expect("the planner never became ready after the creator died");
+    let status = up.interrupt_and_wait(Duration::from_secs(20));
+    assert!(status.is_some_and(|s| s.success()), "srs up: {status:?}");
+    drop((up, py));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn srs_up_names_a_foreign_service_with_fewer_publishers_and_starts_no_role() {
     let guard = PrefixGuard::new("own_foreign");
     let prefix = guard.prefix.clone();
     let dir = pipeline_dir(&prefix);
-    let pipeline = PipelineBuilder::new("own")
-        .external(&["plan_request"])
-        .role(planner_role())
-        .write(&dir);
+    let pipeline = planner_pipeline(&dir);
     let foreign = srs_runtime::open_node(&prefix, "foreign-creator").unwrap();
     let theirs = foreign
         .service_builder(&service(Topic::PlanRequest))
@@ -77,13 +166,7 @@ fn srs_up_names_a_foreign_service_with_fewer_publishers_and_starts_no_role() {
         .create()
         .unwrap();
 
-    let out = run(
-        srs_up(&pipeline, &prefix).env("RUST_BACKTRACE", "0"),
-        Duration::from_secs(60),
-    );
-    let err = String::from_utf8_lossy(&out.stderr);
-    eprintln!("srs up:\n{err}");
-    assert!(!out.status.success(), "srs up started: {err}");
+    let err = refused_up(&pipeline, &prefix);
     let me = std::process::id();
     for want in [
         "srs/0/plan_request",
@@ -92,7 +175,6 @@ fn srs_up_names_a_foreign_service_with_fewer_publishers_and_starts_no_role() {
     ] {
         assert!(err.contains(want), "{want:?} not in: {err}");
     }
-    assert!(!err.contains("role started"), "a role was started: {err}");
 
     // A compatible service already there (an earlier run of ours left it, or a tool made it
     // with the station's settings) is simply used, and held by the supervisor from then on.
