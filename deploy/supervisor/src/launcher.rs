@@ -242,10 +242,6 @@ impl Launcher {
             tracing::info!(dir = %lock.dir().path().display(), files = ?stale,
                 "removed what an earlier run of this prefix left");
         }
-        // Every service of the pipeline, with the station's settings, before any role starts
-        // (docs/architecture.md#service-ownership): one that exists with other settings (a
-        // foreign program created it first) is reported now, not as a role's failure later.
-        let services = self.pipeline.owned_services(own.snake);
         // A service that only dead nodes hold (its creator crashed) goes with them first.
         let dead = cleanup_dead_nodes(&own.prefix);
         if dead > 0 {
@@ -254,6 +250,10 @@ impl Launcher {
                 "removed the resources of dead nodes of the prefix"
             );
         }
+        // Every service of the pipeline, with the station's settings, before any role starts
+        // (docs/architecture.md#service-ownership): one that exists with other settings (a
+        // foreign program created it first) is reported now, not as a role's failure later.
+        let services = self.pipeline.owned_services(own.snake);
         check_services(&iox_config(&own.prefix)?, &services).with_context(|| {
             format!(
                 "pipeline {:?} not started in prefix {:?}",
