@@ -40,7 +40,7 @@ pub use prefix::{MAX_PREFIX_LEN, PrefixError, parse_prefix, validate_prefix};
 pub use raw_pub::{RawPub, RawSendError, live_publishers, open_raw_pub};
 pub use rundir::{
     LOCK_FILE, MAX_FILE_SIZE, PrefixLock, RunDir, RunDirError, run_base, run_dir_path,
-    this_command, utc,
+    supervisor_pid, this_command, utc,
 };
 pub use services::{
     CheckError, HeldService, Incompatible, Mismatch, NodeRef, SUPERVISOR_NODE, Settings,

@@ -514,6 +514,15 @@ impl Drop for PrefixLock {
     }
 }
 
+/// The pid of the supervisor that holds `prefix` (its lock file, in the owner-only run directory),
+/// for tools that must tell the supervisor's node from one that only takes its name. `None` when
+/// no supervisor runs there or the file cannot be read.
+pub fn supervisor_pid(prefix: &str) -> Option<u32> {
+    let dir = RunDir::open(prefix).ok().flatten()?;
+    let text = dir.read(LOCK_FILE).ok().flatten()?;
+    serde_json::from_slice::<Holder>(&text).ok().map(|h| h.pid)
+}
+
 /// The refusal for a prefix whose lock file `fd` someone else holds.
 fn busy(prefix: &str, fd: OwnedFd) -> RunDirError {
     let mut text = Vec::new();

@@ -61,18 +61,20 @@ pub struct TopicRow {
     /// Of an SRS topic: its publishers, subscribers and bridge ports.
     pub ports: Option<Ports>,
     pub nodes: usize,
-    /// Who holds the service: `supervisor (pid N)` when a supervisor's node does (it created
+    /// Who holds the service: `supervisor (pid N)` when the prefix's supervisor does (it created
     /// the pipeline's services before the roles), else every node attached, `name (pid N)`.
     pub owner: String,
 }
 
 /// The owner column of `srs topics` for the nodes attached to a service.
-pub fn owner(nodes: &[NodeRef]) -> String {
-    if let Some(s) = nodes.iter().find(|n| n.is_supervisor()) {
-        return match s.pid {
-            Some(p) => format!("supervisor (pid {p})"),
-            None => "supervisor".to_owned(),
-        };
+pub fn owner(nodes: &[NodeRef], supervisor_pid: Option<u32>) -> String {
+    // By name and by the pid in the prefix's lock file: any process may name its node
+    // `supervisor.launcher.*`, only the supervisor holds the lock.
+    if let Some(s) = nodes
+        .iter()
+        .find(|n| n.is_supervisor() && n.pid.is_some() && n.pid == supervisor_pid)
+    {
+        return format!("supervisor (pid {})", s.pid.unwrap_or_default());
     }
     if nodes.is_empty() {
         return "-".to_owned();
@@ -92,12 +94,13 @@ pub struct Ports {
 /// The services of `prefix`, sorted by name, after checking that something runs there.
 pub fn topics(prefix: &str) -> Result<Vec<TopicRow>> {
     let (cfg, node) = cli_node(prefix)?;
+    let supervisor = srs_runtime::supervisor_pid(prefix);
     let mut rows = Vec::new();
     ipc::Service::list(&cfg, |d| {
         let name = d.static_details.name().as_str().to_owned();
         let pattern = format!("{:?}", d.static_details.messaging_pattern());
         let attached = attached_nodes(d.dynamic_details.as_ref());
-        let (nodes, owner) = (attached.len(), owner(&attached));
+        let (nodes, owner) = (attached.len(), owner(&attached, supervisor));
         let (ty, size) = match d.static_details.messaging_pattern() {
             StaticPattern::PublishSubscribe(ps) => {
                 let p = &ps.message_type_details().payload;
@@ -260,12 +263,21 @@ mod tests {
             node("sensing.sensing.0", 7),
             node("supervisor.launcher.0", 3),
         ];
-        assert_eq!(owner(&nodes), "supervisor (pid 3)");
+        assert_eq!(owner(&nodes, Some(3)), "supervisor (pid 3)");
+        // The name alone is not enough: a foreign node may take it.
+        assert_eq!(
+            owner(&nodes, Some(4)),
+            "sensing.sensing.0 (pid 7), supervisor.launcher.0 (pid 3)"
+        );
+        assert_eq!(
+            owner(&nodes, None),
+            "sensing.sensing.0 (pid 7), supervisor.launcher.0 (pid 3)"
+        );
         let foreign = [node("foreign-creator", 9), node("planner.astar.0", 8)];
         assert_eq!(
-            owner(&foreign),
+            owner(&foreign, Some(3)),
             "foreign-creator (pid 9), planner.astar.0 (pid 8)"
         );
-        assert_eq!(owner(&[]), "-");
+        assert_eq!(owner(&[], None), "-");
     }
 }
