@@ -12,16 +12,6 @@ fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// The prefix `srs navigate` printed in its banner.
-fn banner_prefix(stdout: &str) -> String {
-    stdout
-        .split("prefix ")
-        .nth(1)
-        .and_then(|r| r.split([',', ' ']).next())
-        .expect("prefix in the banner")
-        .to_owned()
-}
-
 /// `srs navigate fig10a --speed 4 EXTRA --out OUT`; its output and summary.json.
 fn navigate_fig10a(tag: &str, extra: &[&str]) -> (Output, serde_json::Value) {
     let out = std::env::temp_dir().join(unique_prefix(tag));
@@ -42,7 +32,7 @@ fn navigate_fig10a(tag: &str, extra: &[&str]) -> (Output, serde_json::Value) {
         )
     });
     let _ = std::fs::remove_dir_all(&out);
-    let left = leftover_files(&banner_prefix(&String::from_utf8_lossy(&result.stdout)));
+    let left = leftover_files(banner_prefix(&String::from_utf8_lossy(&result.stdout)));
     assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
     (result, serde_json::from_str(&text).unwrap())
 }
@@ -85,11 +75,7 @@ fn fig10a_reaches_the_goal_without_collision() {
         assert!(out.join(f).is_file(), "{f} missing");
     }
     // The embedded pipeline ran under nav_<pid>_: nothing of it may remain.
-    let prefix = stdout
-        .split("prefix ")
-        .nth(1)
-        .and_then(|r| r.split([',', ' ']).next())
-        .expect("prefix in the banner");
+    let prefix = banner_prefix(&stdout);
     let left = leftover_files(prefix);
     assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
     let _ = std::fs::remove_dir_all(&out);
@@ -232,7 +218,7 @@ fn a_full_disk_names_the_file_keeps_the_summary_and_truncates_nothing() {
         .collect();
     names.sort();
     assert_eq!(names, ["filler", "state.csv", "tracker.toml"], "{stderr}");
-    let left = leftover_files(&banner_prefix(&stdout));
+    let left = leftover_files(banner_prefix(&stdout));
     assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
     std::fs::remove_dir_all(&base).unwrap();
 }

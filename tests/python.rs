@@ -136,11 +136,7 @@ fn fig10a_navigated_with_the_python_tracker_reaches_the_goal() {
         "never done"
     );
 
-    let prefix = text
-        .split("prefix ")
-        .nth(1)
-        .and_then(|r| r.split([',', ' ']).next())
-        .expect("prefix in the banner");
+    let prefix = banner_prefix(&text);
     let left = leftover_files(prefix);
     assert!(left.is_empty(), "iceoryx2 files left behind: {left:?}");
     let _ = std::fs::remove_dir_all(&out);

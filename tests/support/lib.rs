@@ -363,3 +363,11 @@ pub fn venv_python() -> PathBuf {
     })
     .clone()
 }
+
+/// The iceoryx2 prefix a `srs navigate` run printed in its banner (`… prefix nav_<pid>_, …`).
+pub fn banner_prefix(text: &str) -> &str {
+    text.split("prefix ")
+        .nth(1)
+        .and_then(|r| r.split([',', ' ']).next())
+        .expect("prefix in the banner")
+}

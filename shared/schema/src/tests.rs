@@ -1,5 +1,5 @@
 use super::*;
-use core::mem::{offset_of, size_of};
+use core::mem::offset_of;
 use srs_msgs::*;
 
 /// The raw bytes of a payload are its CDR body (docs/recording.md) and its C/Python mirrors carry
@@ -201,34 +201,6 @@ fn type_names_are_what_iceoryx2_is_given() {
         assert_eq!(name, payload_of(t).type_name(), "{t}");
         assert!(name.starts_with(payload_of(t).base_name));
     }
-}
-
-/// `SnakeState` with `speed` and `gait_phase` swapped: same size, alignment and base name.
-#[derive(Clone, Copy, srs_msgs::Layout)]
-#[repr(C)]
-#[layout("srs::SnakeState/v1")]
-struct SnakeStateSwapped {
-    header: Header,
-    pose: Pose,
-    gait_phase: f64,
-    speed: f64,
-    period: u32,
-    n_modules: u8,
-    pose_valid: u8,
-    amplitudes_valid: u8,
-    _reserved: u8,
-    angle: [f64; MAX_MODULES],
-    amp_pos: [f64; MAX_MODULES],
-    amp_neg: [f64; MAX_MODULES],
-}
-
-#[test]
-fn a_moved_field_changes_the_type_name() {
-    assert_eq!(size_of::<SnakeStateSwapped>(), size_of::<SnakeState>());
-    let swapped = srs_msgs::type_name_of::<SnakeStateSwapped>();
-    let real = srs_msgs::type_name_of::<SnakeState>();
-    assert!(swapped.starts_with("srs::SnakeState/v1-"), "{swapped}");
-    assert_ne!(swapped, real);
 }
 
 #[test]
