@@ -2,7 +2,9 @@
 //! the topics it publishes and subscribes, written as TOML and checked by the supervisor's own
 //! loader before a test starts it.
 //!
-//! ```ignore
+//! ```no_run
+//! use srs_e2e::{PipelineBuilder, echo_role, loadgen_link};
+//! let dir = std::env::temp_dir().join("e2e-example");
 //! let p = PipelineBuilder::new("e2e")
 //!     .role(loadgen_link())
 //!     .role(echo_role("controller", "srs-loadgen"))
