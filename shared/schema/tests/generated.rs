@@ -46,10 +46,18 @@ fn committed_files_equal_a_fresh_generation() {
     );
 }
 
+/// A new, owner-only directory in the temp dir: created here (never one found there, which
+/// could be a symlink someone planted at a guessable name).
 fn scratch(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("srs-schema-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir(&d).unwrap();
+    use std::os::unix::fs::DirBuilderExt;
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    let d = std::env::temp_dir().join(format!("srs-schema-{tag}-{}-{nanos}", std::process::id()));
+    std::fs::DirBuilder::new()
+        .mode(0o700)
+        .create(&d)
+        .unwrap_or_else(|e| panic!("creating {}: {e}", d.display()));
     d
 }
 
