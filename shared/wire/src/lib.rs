@@ -30,6 +30,7 @@ pub use payload::{
     TelemetryPayload,
 };
 pub use xbee::{
-    Decoder, DecoderStats, EncodeError, Frame, Mode, ParseError, ReceivePacket, Rx16,
-    TransmitRequest, TransmitStatus, Tx16, Tx16Status,
+    AtCommand, AtResponse, Decoder, DecoderStats, EncodeError, Frame, Mode, ParseError,
+    ReceivePacket, RemoteAtRequest, RemoteAtResponse, Rx16, TransmitRequest, TransmitStatus, Tx16,
+    Tx16Status, at_status, at_status_code, at_status_name, at_value_u64,
 };

@@ -9,8 +9,13 @@
 //!
 //! Multi-byte addresses are big-endian on the wire and plain integers here.
 
+mod at;
 mod decoder;
 
+pub use at::{
+    AtCommand, AtResponse, REMOTE_APPLY_CHANGES, RemoteAtRequest, RemoteAtResponse, at_status,
+    at_status_code, at_status_name, at_value_u64,
+};
 pub use decoder::{Decoder, DecoderStats};
 
 use core::fmt;
@@ -54,6 +59,14 @@ pub mod frame_type {
     pub const TX16_STATUS: u8 = 0x89;
     /// 0x81 legacy 802.15.4 RX Packet with 16-bit address.
     pub const RX16: u8 = 0x81;
+    /// 0x08 AT Command (host → local radio).
+    pub const AT_COMMAND: u8 = 0x08;
+    /// 0x88 AT Command Response (local radio → host).
+    pub const AT_RESPONSE: u8 = 0x88;
+    /// 0x17 Remote AT Command Request (host → a remote radio, over the air).
+    pub const REMOTE_AT_REQUEST: u8 = 0x17;
+    /// 0x97 Remote AT Command Response.
+    pub const REMOTE_AT_RESPONSE: u8 = 0x97;
 }
 
 /// API operation mode of the radio (its `AP` setting).
@@ -208,7 +221,15 @@ pub enum Frame<'a> {
     Tx16Status(Tx16Status),
     /// 0x81
     Rx16(Rx16<'a>),
-    /// Any other frame type (modem status, AT command and response, …), fields unparsed.
+    /// 0x08
+    AtCommand(AtCommand<'a>),
+    /// 0x88
+    AtResponse(AtResponse<'a>),
+    /// 0x17
+    RemoteAtRequest(RemoteAtRequest<'a>),
+    /// 0x97
+    RemoteAtResponse(RemoteAtResponse<'a>),
+    /// Any other frame type (modem status, queued AT command, …), fields unparsed.
     /// The decoder yields it so the caller can see the radio's local frames, and counts it in
     /// [`DecoderStats::unknown_type`]. Encoding one with a known type byte produces that frame.
     Other {
@@ -290,20 +311,20 @@ impl fmt::Display for EncodeError {
 
 impl core::error::Error for EncodeError {}
 
-/// Fixed fields (type byte included) before the RF data, at most 14 (0x10).
+/// Fixed fields (type byte included) before the RF data, at most 15 (0x17, 0x97).
 struct Head {
-    bytes: [u8; 14],
+    bytes: [u8; 16],
     len: usize,
 }
 
 impl Head {
     fn new(frame_type: u8) -> Self {
-        let mut bytes = [0; 14];
+        let mut bytes = [0; 16];
         bytes[0] = frame_type;
         Self { bytes, len: 1 }
     }
     fn put(mut self, src: &[u8]) -> Self {
-        // Every caller below writes at most 14 bytes in total; `get_mut` keeps this panic free.
+        // Every caller below writes at most 15 bytes in total; `get_mut` keeps this panic free.
         if let Some(dst) = self.bytes.get_mut(self.len..self.len + src.len()) {
             dst.copy_from_slice(src);
             self.len += src.len();
@@ -403,6 +424,45 @@ impl<'a> Frame<'a> {
                     data: &f[4..],
                 })
             }
+            frame_type::AT_COMMAND => {
+                need(4, false)?;
+                Frame::AtCommand(AtCommand {
+                    frame_id: f[0],
+                    command: [f[1], f[2]],
+                    parameter: &f[3..],
+                })
+            }
+            frame_type::AT_RESPONSE => {
+                need(5, false)?;
+                Frame::AtResponse(AtResponse {
+                    frame_id: f[0],
+                    command: [f[1], f[2]],
+                    status: f[3],
+                    data: &f[4..],
+                })
+            }
+            frame_type::REMOTE_AT_REQUEST => {
+                need(15, false)?;
+                Frame::RemoteAtRequest(RemoteAtRequest {
+                    frame_id: f[0],
+                    dest64: be64(&f[1..9]),
+                    dest16: be16(&f[9..11]),
+                    options: f[11],
+                    command: [f[12], f[13]],
+                    parameter: &f[14..],
+                })
+            }
+            frame_type::REMOTE_AT_RESPONSE => {
+                need(15, false)?;
+                Frame::RemoteAtResponse(RemoteAtResponse {
+                    frame_id: f[0],
+                    src64: be64(&f[1..9]),
+                    src16: be16(&f[9..11]),
+                    command: [f[11], f[12]],
+                    status: f[13],
+                    data: &f[14..],
+                })
+            }
             _ => Frame::Other {
                 frame_type: ty,
                 data: f,
@@ -419,6 +479,10 @@ impl<'a> Frame<'a> {
             Frame::Tx16(_) => frame_type::TX16,
             Frame::Tx16Status(_) => frame_type::TX16_STATUS,
             Frame::Rx16(_) => frame_type::RX16,
+            Frame::AtCommand(_) => frame_type::AT_COMMAND,
+            Frame::AtResponse(_) => frame_type::AT_RESPONSE,
+            Frame::RemoteAtRequest(_) => frame_type::REMOTE_AT_REQUEST,
+            Frame::RemoteAtResponse(_) => frame_type::REMOTE_AT_RESPONSE,
             Frame::Other { frame_type, .. } => *frame_type,
         }
     }
@@ -430,7 +494,13 @@ impl<'a> Frame<'a> {
             Frame::ReceivePacket(r) => Some(r.data),
             Frame::Tx16(t) => Some(t.data),
             Frame::Rx16(r) => Some(r.data),
-            Frame::TransmitStatus(_) | Frame::Tx16Status(_) | Frame::Other { .. } => None,
+            Frame::TransmitStatus(_)
+            | Frame::Tx16Status(_)
+            | Frame::AtCommand(_)
+            | Frame::AtResponse(_)
+            | Frame::RemoteAtRequest(_)
+            | Frame::RemoteAtResponse(_)
+            | Frame::Other { .. } => None,
         }
     }
 
@@ -474,6 +544,37 @@ impl<'a> Frame<'a> {
                 Head::new(frame_type::RX16)
                     .put(&r.src16.to_be_bytes())
                     .put(&[r.rssi, r.options]),
+                r.data,
+            ),
+            Frame::AtCommand(a) => (
+                Head::new(frame_type::AT_COMMAND)
+                    .put(&[a.frame_id])
+                    .put(&a.command),
+                a.parameter,
+            ),
+            Frame::AtResponse(a) => (
+                Head::new(frame_type::AT_RESPONSE)
+                    .put(&[a.frame_id])
+                    .put(&a.command)
+                    .put(&[a.status]),
+                a.data,
+            ),
+            Frame::RemoteAtRequest(r) => (
+                Head::new(frame_type::REMOTE_AT_REQUEST)
+                    .put(&[r.frame_id])
+                    .put(&r.dest64.to_be_bytes())
+                    .put(&r.dest16.to_be_bytes())
+                    .put(&[r.options])
+                    .put(&r.command),
+                r.parameter,
+            ),
+            Frame::RemoteAtResponse(r) => (
+                Head::new(frame_type::REMOTE_AT_RESPONSE)
+                    .put(&[r.frame_id])
+                    .put(&r.src64.to_be_bytes())
+                    .put(&r.src16.to_be_bytes())
+                    .put(&r.command)
+                    .put(&[r.status]),
                 r.data,
             ),
             Frame::Other { frame_type, data } => (Head::new(frame_type), data),

@@ -4,7 +4,8 @@
 use proptest::prelude::*;
 use srs_wire::xbee::frame_type;
 use srs_wire::{
-    Decoder, Frame, Mode, ReceivePacket, Rx16, TransmitRequest, TransmitStatus, Tx16, Tx16Status,
+    AtCommand, AtResponse, Decoder, Frame, Mode, ReceivePacket, RemoteAtRequest, RemoteAtResponse,
+    Rx16, TransmitRequest, TransmitStatus, Tx16, Tx16Status,
 };
 
 /// An owned frame, so expected and decoded frames can be compared after the decoder moved on.
@@ -45,6 +46,33 @@ enum Owned {
         s16: u16,
         rssi: u8,
         opt: u8,
+        data: Vec<u8>,
+    },
+    AtCmd {
+        id: u8,
+        cmd: [u8; 2],
+        data: Vec<u8>,
+    },
+    AtResp {
+        id: u8,
+        cmd: [u8; 2],
+        status: u8,
+        data: Vec<u8>,
+    },
+    RemoteReq {
+        id: u8,
+        a64: u64,
+        a16: u16,
+        opt: u8,
+        cmd: [u8; 2],
+        data: Vec<u8>,
+    },
+    RemoteResp {
+        id: u8,
+        a64: u64,
+        a16: u16,
+        cmd: [u8; 2],
+        status: u8,
         data: Vec<u8>,
     },
     Other {
@@ -116,6 +144,52 @@ impl Owned {
                 options: *opt,
                 data,
             }),
+            Owned::AtCmd { id, cmd, data } => Frame::AtCommand(AtCommand {
+                frame_id: *id,
+                command: *cmd,
+                parameter: data,
+            }),
+            Owned::AtResp {
+                id,
+                cmd,
+                status,
+                data,
+            } => Frame::AtResponse(AtResponse {
+                frame_id: *id,
+                command: *cmd,
+                status: *status,
+                data,
+            }),
+            Owned::RemoteReq {
+                id,
+                a64,
+                a16,
+                opt,
+                cmd,
+                data,
+            } => Frame::RemoteAtRequest(RemoteAtRequest {
+                frame_id: *id,
+                dest64: *a64,
+                dest16: *a16,
+                options: *opt,
+                command: *cmd,
+                parameter: data,
+            }),
+            Owned::RemoteResp {
+                id,
+                a64,
+                a16,
+                cmd,
+                status,
+                data,
+            } => Frame::RemoteAtResponse(RemoteAtResponse {
+                frame_id: *id,
+                src64: *a64,
+                src16: *a16,
+                command: *cmd,
+                status: *status,
+                data,
+            }),
             Owned::Other { ty, data } => Frame::Other {
                 frame_type: *ty,
                 data,
@@ -162,6 +236,33 @@ impl Owned {
                 opt: r.options,
                 data: r.data.to_vec(),
             },
+            Frame::AtCommand(a) => Owned::AtCmd {
+                id: a.frame_id,
+                cmd: a.command,
+                data: a.parameter.to_vec(),
+            },
+            Frame::AtResponse(a) => Owned::AtResp {
+                id: a.frame_id,
+                cmd: a.command,
+                status: a.status,
+                data: a.data.to_vec(),
+            },
+            Frame::RemoteAtRequest(r) => Owned::RemoteReq {
+                id: r.frame_id,
+                a64: r.dest64,
+                a16: r.dest16,
+                opt: r.options,
+                cmd: r.command,
+                data: r.parameter.to_vec(),
+            },
+            Frame::RemoteAtResponse(r) => Owned::RemoteResp {
+                id: r.frame_id,
+                a64: r.src64,
+                a16: r.src16,
+                cmd: r.command,
+                status: r.status,
+                data: r.data.to_vec(),
+            },
             Frame::Other { frame_type, data } => Owned::Other {
                 ty: frame_type,
                 data: data.to_vec(),
@@ -204,6 +305,10 @@ fn frame() -> impl Strategy<Value = Owned> {
         frame_type::TX16,
         frame_type::TX16_STATUS,
         frame_type::RX16,
+        frame_type::AT_COMMAND,
+        frame_type::AT_RESPONSE,
+        frame_type::REMOTE_AT_REQUEST,
+        frame_type::REMOTE_AT_RESPONSE,
     ];
     prop_oneof![
         (byte(), wide(), any::<u16>(), byte(), byte(), data()).prop_map(
@@ -244,6 +349,51 @@ fn frame() -> impl Strategy<Value = Owned> {
             opt,
             data
         }),
+        (byte(), [byte(), byte()], data()).prop_map(|(id, cmd, data)| Owned::AtCmd {
+            id,
+            cmd,
+            data
+        }),
+        (byte(), [byte(), byte()], byte(), data()).prop_map(|(id, cmd, status, data)| {
+            Owned::AtResp {
+                id,
+                cmd,
+                status,
+                data,
+            }
+        }),
+        (
+            byte(),
+            wide(),
+            any::<u16>(),
+            byte(),
+            [byte(), byte()],
+            data()
+        )
+            .prop_map(|(id, a64, a16, opt, cmd, data)| Owned::RemoteReq {
+                id,
+                a64,
+                a16,
+                opt,
+                cmd,
+                data
+            }),
+        (
+            byte(),
+            wide(),
+            any::<u16>(),
+            [byte(), byte()],
+            byte(),
+            data()
+        )
+            .prop_map(|(id, a64, a16, cmd, status, data)| Owned::RemoteResp {
+                id,
+                a64,
+                a16,
+                cmd,
+                status,
+                data
+            }),
         (
             byte().prop_filter("not a parsed type", move |t| !known.contains(t)),
             data()
