@@ -29,6 +29,7 @@ pub mod robot;
 mod sensors;
 mod sim;
 pub mod trial;
+pub mod xbee;
 
 pub use params::{
     ActuatorParams, BodyParams, FrictionParams, IntegratorParams, KPA_PER_PSI,
