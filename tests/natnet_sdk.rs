@@ -54,8 +54,7 @@ impl Drop for Sim {
 
 fn start_sim(tag: &str, version: &str, multicast: bool) -> Sim {
     let prefix = unique_prefix(tag);
-    let dir = std::env::temp_dir().join(&prefix);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = fresh_dir(&prefix);
     let (command_port, data_port) = (free_udp_port(), free_udp_port());
     let (cp, dp) = (command_port.to_string(), data_port.to_string());
     let mut link = RoleBuilder::new("link", "srs-sim")

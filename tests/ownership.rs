@@ -70,9 +70,7 @@ fn role_state(prefix: &str, role: &str) -> Option<String> {
 }
 
 fn pipeline_dir(prefix: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(prefix);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    fresh_dir(prefix)
 }
 
 /// The planner alone, its plan requests from outside.

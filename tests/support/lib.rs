@@ -371,3 +371,15 @@ pub fn banner_prefix(text: &str) -> &str {
         .and_then(|r| r.split([',', ' ']).next())
         .expect("prefix in the banner")
 }
+
+/// A new, owner-only directory `name` in the temp dir, created here: never one found there (a
+/// planted symlink at the guessable name would have the test write where it points).
+pub fn fresh_dir(name: &str) -> PathBuf {
+    use std::os::unix::fs::DirBuilderExt;
+    let dir = std::env::temp_dir().join(name);
+    std::fs::DirBuilder::new()
+        .mode(0o700)
+        .create(&dir)
+        .unwrap_or_else(|e| panic!("creating {}: {e}", dir.display()));
+    dir
+}
